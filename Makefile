@@ -1,0 +1,38 @@
+# Every target creates (once) and reuses a local virtual environment, so on a fresh clone
+# `make smoke-test` or `make test` is the only command to type.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+# CPU runs: keep XLA from grabbing all cores for its own thread pool and from preallocating.
+export XLA_PYTHON_CLIENT_PREALLOCATE := false
+export PYTHONUNBUFFERED := 1
+
+.PHONY: install test smoke-test lint bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[dev]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+# Unit tests, then the CPU end-to-end smoke run (train -> orbax checkpoint -> reload -> evaluate).
+test: $(STAMP)
+	$(PY) -m pytest -q tests
+	$(MAKE) smoke-test
+
+smoke-test: $(STAMP)
+	$(PY) -m mjx_quad.train --env rugged --model ssd_mamba2 --preset smoke --run-dir runs/smoke --overwrite
+	$(PY) -m mjx_quad.evaluate --checkpoint runs/smoke --env rugged --episodes 2 --max-steps 50
+
+lint: $(STAMP)
+	$(PY) -m ruff check mjx_quad tests experiments
+
+bench: $(STAMP)
+	$(PY) -m mjx_quad.bench all --quick
+
+clean:
+	rm -rf runs .pytest_cache
