@@ -1,0 +1,106 @@
+"""`python -m mjx_quad.bench {env,depth,model,train,latency,all}`: the speed of every part.
+
+One JSON line per measurement (name, device, batch, figure, unit, compile time, paired baseline),
+then a table. Real figures come from a GPU; `--quick` runs tiny sizes on the CPU (a test keeps it
+working).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+SUITES = ("env", "depth", "model", "train", "latency", "all")
+SCENES = ("thin", "rugged", "sphere", "flat", "moving")
+BACKBONES = ("ssd_mamba2", "transformer", "transformer_vision", "mamba2_vision", "proprio_only")
+
+
+def _ints(text: str) -> list[int]:
+    try:
+        values = [int(x) for x in text.split(",") if x]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+    if not values or min(values) <= 0:
+        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
+    return values
+
+
+def _names(valid: tuple[str, ...]):
+    def parse(text: str) -> list[str]:
+        names = [x for x in text.split(",") if x]
+        for name in names:
+            if name not in valid:
+                raise argparse.ArgumentTypeError(f"unknown name {name!r}; valid: {', '.join(valid)}")
+        return names
+
+    return parse
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m mjx_quad.bench", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("suite", choices=SUITES)
+    p.add_argument("--quick", action="store_true", help="tiny sizes (CPU smoke check of the suite)")
+    p.add_argument("--envs", type=_ints, default=None, help="batch sizes, e.g. 1024,4096,8192")
+    p.add_argument("--scenes", type=_names(SCENES), default=None, help="comma-separated scenes")
+    p.add_argument("--backbones", type=_names(BACKBONES), default=None, help="comma-separated backbones")
+    p.add_argument("--steps", type=int, default=20, help="env steps per timed program (env suite)")
+    p.add_argument("--no-baseline", action="store_true", help="skip vmap(mjx.ray) in the depth suite")
+    p.add_argument("--no-breakdown", action="store_true", help="train suite: skip the time breakdown")
+    p.add_argument("--out", default=None, help="also append the JSON lines to this file")
+    p.add_argument("overrides", nargs="*", help="config overrides section.field=value applied to every run")
+    args = p.parse_args(argv)
+
+    from mjx_quad import perf
+
+    quick = args.quick
+    small = ["env.depth.height=16", "env.depth.width=16", "env.scene.num_obstacles=12",
+             "env.scene.num_goals=12", "env.depth.max_boxes=8", "env.depth.max_spheres=8"]  # fmt: skip
+    base = (small if quick else []) + list(args.overrides)
+    envs = args.envs or ([4] if quick else [1024, 4096, 8192])
+    scenes = args.scenes or (["thin"] if quick else list(SCENES))
+    backbones = args.backbones or (["ssd_mamba2"] if quick else list(BACKBONES))
+    suites = ("env", "depth", "model", "train", "latency") if args.suite == "all" else (args.suite,)
+    records = []
+
+    def emit(rec):
+        records.append(perf.emit(rec))
+        if args.out:
+            with open(args.out, "a") as f:
+                f.write(json.dumps(rec, default=float) + "\n")
+
+    if "env" in suites:
+        for scene in scenes:
+            for n in envs:
+                for depth in (False, True):
+                    emit(perf.bench_env(scene, n, 2 if quick else args.steps, depth, base, repeats=1 if quick else 3))
+    if "depth" in suites:
+        for scene in [s for s in scenes if s != "flat"] or scenes:
+            for n in envs:
+                for rec in perf.bench_depth(scene, n, base, repeats=1 if quick else 5, baseline=not args.no_baseline):
+                    emit(rec)
+    if "model" in suites:
+        from mjx_quad import complexity
+
+        for rec in complexity.benchmark_records(quick=quick, backbones=backbones):
+            emit(rec)
+    if "train" in suites:
+        train_base = base + (["ppo.num_envs=8", "ppo.unroll_length=4", "ppo.minibatch_size=16", "ppo.num_epochs=1",
+                              "model.token_width=32", "model.proprio_hidden=(32,)", "model.head_hidden=(32,)",
+                              "model.cnn_layers=((8, 4, 2), (8, 3, 2))"] if quick else [])  # fmt: skip
+        for scene in scenes[:1] if quick else ["thin"]:
+            for backbone in backbones:
+                for rec in perf.bench_train(scene, backbone, train_base, iterations=1 if quick else 3,
+                                            breakdown=not (args.no_breakdown or quick)):  # fmt: skip
+                    emit(rec)
+    if "latency" in suites:
+        for backbone in backbones:
+            emit(perf.bench_latency(backbone, repeats=5 if quick else 200))
+    print()
+    perf.print_table(records)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,193 @@
+"""Orbax checkpoints of training runs, and `load_policy` for evaluation and deployment.
+
+A run directory holds `config.json` (the resolved RunConfig) and `checkpoints/<step>/`, each with
+  state   the whole TrainState (parameters, optimiser, normaliser, environments, RNG, step counts),
+          so `--resume` continues where the run stopped;
+  policy  parameters and observation statistics alone, what inference needs;
+  meta    format tag, backbone, env, step: how a foreign or mismatched checkpoint is recognised.
+Orbax writes each step into a temporary directory and renames it when complete, so a run killed
+mid-write leaves the previous checkpoint as the latest one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import orbax.checkpoint as ocp
+
+from mjx_quad.config import RunConfig, from_dict, to_dict
+
+FORMAT = "mjx_quad/1"
+CHECKPOINT_SUBDIR = "checkpoints"
+CONFIG_FILE = "config.json"
+
+
+class CheckpointError(ValueError):
+    """A missing, unreadable, foreign or mismatched checkpoint."""
+
+
+def write_config(run_dir: Path, config: RunConfig) -> None:
+    """Writes config.json atomically (temp file + rename)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    tmp = run_dir / (CONFIG_FILE + ".tmp")
+    tmp.write_text(json.dumps(to_dict(config), indent=2, sort_keys=True))
+    os.replace(tmp, run_dir / CONFIG_FILE)
+
+
+def read_config(run_dir: Path) -> RunConfig:
+    path = Path(run_dir) / CONFIG_FILE
+    if not path.is_file():
+        raise CheckpointError(f"no {CONFIG_FILE} in {run_dir}: not an mjx_quad run directory")
+    try:
+        return from_dict(RunConfig, json.loads(path.read_text()))
+    except (ValueError, TypeError, KeyError) as e:
+        raise CheckpointError(f"{path} is not a valid mjx_quad config: {e}") from None
+
+
+def manager(run_dir: Path, keep: int = 3) -> ocp.CheckpointManager:
+    options = ocp.CheckpointManagerOptions(max_to_keep=keep, create=True, enable_async_checkpointing=False)
+    return ocp.CheckpointManager(Path(run_dir).absolute() / CHECKPOINT_SUBDIR, options=options)
+
+
+def policy_payload(state) -> dict:
+    """What inference needs, as plain arrays: parameters and the proprio normaliser (seed axis kept)."""
+    return {"params": state.params, "obs_mean": state.normalizer.mean, "obs_std": state.normalizer.std}
+
+
+def _strip_empty(tree):
+    """Orbax cannot store zero-size arrays (MJX data has a few, e.g. `act` for a model without
+    activations): they become None in the checkpoint and come back from the live state on restore."""
+    return jax.tree.map(lambda x: None if np.prod(x.shape) == 0 else x, tree)
+
+
+def _refill_empty(template, restored):
+    return jax.tree.map(lambda t, r: t if r is None else r, template, restored, is_leaf=lambda x: x is None)
+
+
+def save(mngr: ocp.CheckpointManager, state, config: RunConfig) -> int:
+    step = int(np.asarray(state.env_steps).reshape(-1)[0])
+    meta = {"format": FORMAT, "backbone": config.model.backbone, "env": config.env.scene_name, "env_steps": step,
+            "num_seeds": config.train.num_seeds}  # fmt: skip
+    mngr.save(
+        step,
+        args=ocp.args.Composite(
+            state=ocp.args.StandardSave(_strip_empty(state)), policy=ocp.args.StandardSave(policy_payload(state)),
+            meta=ocp.args.JsonSave(meta), config=ocp.args.JsonSave(to_dict(config)),
+        ),  # fmt: skip
+        force=True,
+    )
+    mngr.wait_until_finished()
+    return step
+
+
+def _checkpoint_root(path: Path) -> tuple[Path, int | None]:
+    """A run dir, its checkpoints/ dir, or one step's dir -> (checkpoints dir, step or None)."""
+    path = Path(path).absolute()
+    if not path.exists():
+        raise CheckpointError(f"checkpoint path {path} does not exist")
+    if (path / CHECKPOINT_SUBDIR).is_dir():
+        return path / CHECKPOINT_SUBDIR, None
+    if path.name.isdigit() and (path / "meta").exists():
+        return path.parent, int(path.name)
+    if any(p.name.isdigit() for p in path.iterdir()):
+        return path, None
+    raise CheckpointError(f"no mjx_quad checkpoint under {path} (expected a run directory or a checkpoint step)")
+
+
+def _open(path: Path) -> tuple[ocp.CheckpointManager, int, dict]:
+    root, step = _checkpoint_root(path)
+    mngr = ocp.CheckpointManager(root, options=ocp.CheckpointManagerOptions(create=False))
+    step = mngr.latest_step() if step is None else step
+    if step is None:
+        raise CheckpointError(f"no complete checkpoint in {root}")
+    try:
+        meta = mngr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
+    except Exception as e:  # orbax raises many types for a damaged directory
+        raise CheckpointError(f"checkpoint {root / str(step)} is unreadable ({type(e).__name__}: {e})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise CheckpointError(f"checkpoint {root / str(step)} is not an mjx_quad checkpoint (format {meta!r})")
+    return mngr, step, meta
+
+
+def restore_state(run_dir: Path, live_state, config: RunConfig):
+    """The latest TrainState of `run_dir`, checked against the run's `config`; `live_state` is a
+    freshly initialised state of the same run (its structure, shapes and zero-size leaves)."""
+    mngr, step, meta = _open(run_dir)
+    if meta["backbone"] != config.model.backbone or meta["env"] != config.env.scene_name:
+        raise CheckpointError(
+            f"checkpoint {run_dir} is of model {meta['backbone']!r} on env {meta['env']!r}, "
+            f"not {config.model.backbone!r} on {config.env.scene_name!r}"
+        )
+    try:
+        abstract = _strip_empty(jax.tree.map(ocp.utils.to_shape_dtype_struct, live_state))
+        restored = mngr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract)))
+    except Exception as e:
+        raise CheckpointError(f"checkpoint {run_dir} step {step} does not fit this run ({type(e).__name__}: {e})") from None
+    return _refill_empty(live_state, restored["state"]), step
+
+
+class LoadedPolicy(NamedTuple):
+    act: Any  # jitted (obs batch) -> (B, 12) actions in [-1, 1]: the Gaussian mean, or a sample if stochastic
+    config: RunConfig
+    step: int
+    params: Any  # the selected seed's parameters
+    normalizer: dict  # {"mean": (93,), "std": (93,)}
+    actor_critic: Any
+
+
+def load_policy(path: str | Path, seed_index: int = 0, deterministic: bool = True) -> LoadedPolicy:
+    """A jitted inference function from a run directory or a checkpoint step directory.
+
+    `act(obs)` takes {"proprio": (B, 93) raw, "depth": (B, F, H, W)} (plus an rng key as second
+    argument when deterministic=False) and returns actions (B, 12) clipped to [-1, 1].
+    """
+    from mjx_quad.models.policies import make_policy
+
+    mngr, step, meta = _open(Path(path))
+    try:
+        restored = mngr.restore(
+            step, args=ocp.args.Composite(policy=ocp.args.StandardRestore(), config=ocp.args.JsonRestore())
+        )
+        config = from_dict(RunConfig, restored["config"])
+    except CheckpointError:
+        raise
+    except Exception as e:
+        raise CheckpointError(f"checkpoint {path} step {step} is unreadable ({type(e).__name__}: {e})") from None
+    num_seeds = meta.get("num_seeds", 1)
+    if not 0 <= seed_index < num_seeds:
+        raise CheckpointError(f"seed_index={seed_index} out of range; checkpoint holds {num_seeds} seed(s)")
+    payload = jax.tree.map(lambda x: jnp.asarray(x)[seed_index], restored["policy"])
+    d = config.env.depth
+    ac = make_policy(config.model, payload["obs_mean"].shape[-1], (d.frames, d.height, d.width), 12)
+    template = jax.eval_shape(ac.init, jax.random.PRNGKey(0))
+    if jax.tree.structure(template) != jax.tree.structure(payload["params"]) or any(
+        a.shape != b.shape for a, b in zip(jax.tree.leaves(template), jax.tree.leaves(payload["params"]))
+    ):
+        raise CheckpointError(f"checkpoint {path}: parameters do not match model {config.model.backbone!r}")
+    params = payload["params"]
+    normalizer = {"mean": payload["obs_mean"], "std": payload["obs_std"]}
+    clip = config.ppo.obs_clip if config.ppo.normalize_observations else None
+
+    def normalize(obs):
+        proprio = (obs["proprio"] - normalizer["mean"]) / normalizer["std"]
+        if clip is not None:
+            proprio = jnp.clip(proprio, -clip, clip)
+        return {"proprio": proprio, "depth": obs["depth"]}
+
+    if deterministic:
+
+        def act(obs):
+            return jnp.clip(ac.policy_apply(params, normalize(obs))[0], -1.0, 1.0)
+    else:
+
+        def act(obs, rng):
+            mean, log_std = ac.policy_apply(params, normalize(obs))
+            return jnp.clip(mean + jnp.exp(log_std) * jax.random.normal(rng, mean.shape), -1.0, 1.0)
+
+    return LoadedPolicy(jax.jit(act), config, step, params, normalizer, ac)

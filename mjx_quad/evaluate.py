@@ -1,0 +1,250 @@
+"""`python -m mjx_quad.evaluate`: the paper's metrics for a trained policy, on any scene.
+
+    python -m mjx_quad.evaluate --checkpoint runs/thin_ssd_mamba2_s0 --env rugged --episodes 64
+
+All episodes run in parallel on the device, one per environment, for a full episode (999 steps) or
+until they end. Domain randomisation is off unless --randomize; obstacles are at full density.
+Prints mean +/- std of Return, Collision Times (the paper's convention: obstacle scenes only,
+over episodes with at least one collision), Distance Moved (m), spheres collected and fall rate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from mjx_quad.config import SCENES, apply_overrides
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m mjx_quad.evaluate", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("--checkpoint", required=True, help="run directory or one checkpoint step directory")
+    p.add_argument("--env", default=None, help=f"scene ({', '.join(SCENES)}); default: the training scene")
+    p.add_argument("--episodes", type=int, default=32, help="episodes per seed, run in parallel (default 32)")
+    p.add_argument("--seeds", type=int, default=None, help="how many of the checkpoint's trained seeds (default all)")
+    p.add_argument("--max-steps", type=int, default=None, help="episode length cap (default: the env's, 999)")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--deterministic", dest="deterministic", action="store_true", default=True,
+                       help="act with the Gaussian mean (default)")  # fmt: skip
+    group.add_argument("--stochastic", dest="deterministic", action="store_false", help="sample actions")
+    p.add_argument("--randomize", action="store_true", help="keep domain randomisation on")
+    p.add_argument("--eval-seed", type=int, default=1234, help="seed of the evaluation layouts")
+    p.add_argument("--video", default=None, help="write seed 0, episode 0 as .gif (or .mp4 with imageio-ffmpeg)")
+    p.add_argument("--json", default=None, help="write the results as JSON here")
+    return p
+
+
+def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, seeds: int | None = None,
+             max_steps: int | None = None, deterministic: bool = True, randomize: bool = False,
+             eval_seed: int = 1234, record: bool = False) -> dict:  # fmt: skip
+    """Runs the evaluation; returns {"per_seed": [...], "summary": {...}, "trajectory": ... if record}."""
+    import jax
+    import jax.numpy as jnp
+
+    from mjx_quad.checkpoint import load_policy
+    from mjx_quad.envs import make_env
+
+    first = load_policy(checkpoint, 0, deterministic)
+    train_cfg = first.config
+    env_name = env_name or train_cfg.env.scene_name
+    if env_name not in SCENES:
+        raise ValueError(f"unknown env {env_name!r}; valid: {', '.join(SCENES)}")
+    if episodes <= 0:
+        raise ValueError(f"--episodes={episodes} must be > 0")
+    env_cfg = dataclasses.replace(train_cfg.env, scene_name=env_name, scene=SCENES[env_name])
+    # Keep the trained robot and camera; evaluate on the named scene at its full obstacle density.
+    env_cfg = apply_overrides(env_cfg, [f"randomization.enabled={randomize}", "curriculum.enabled=False"])
+    steps = max_steps or env_cfg.termination.episode_length
+    if steps > env_cfg.termination.episode_length:
+        raise ValueError(f"--max-steps={steps} exceeds the episode length {env_cfg.termination.episode_length}")
+    env = make_env(env_name, env_cfg)
+    num_seeds = seeds or train_cfg.train.num_seeds
+    if num_seeds > train_cfg.train.num_seeds:
+        raise ValueError(f"--seeds={num_seeds}: the checkpoint holds {train_cfg.train.num_seeds} seed(s)")
+
+    per_seed, trajectory = [], None
+    for s in range(num_seeds):
+        policy = first if s == 0 else load_policy(checkpoint, s, deterministic)
+        ac, params = policy.actor_critic, policy.params
+        norm = policy.normalizer
+        clip = train_cfg.ppo.obs_clip if train_cfg.ppo.normalize_observations else None
+
+        def act(obs, key, ac=ac, params=params, norm=norm, clip=clip):
+            proprio = (obs["proprio"] - norm["mean"]) / norm["std"]
+            proprio = jnp.clip(proprio, -clip, clip) if clip is not None else proprio
+            mean, log_std = ac.policy_apply(params, {"proprio": proprio, "depth": obs["depth"]})
+            if not deterministic:
+                mean = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
+            return jnp.clip(mean, -1.0, 1.0)
+
+        @jax.jit
+        def run(rng):
+            k_reset, k_act = jax.random.split(rng)
+            states = jax.vmap(env.reset)(jax.random.split(k_reset, episodes))
+
+            def body(carry, key):
+                states, finished, totals = carry
+                nxt = jax.vmap(env.step)(states, act(states.obs, key))
+                first_end = (nxt.done > 0) & ~finished
+                totals = {k: jnp.where(first_end, nxt.metrics[k], v) for k, v in totals.items()}
+                # Episodes still running at the cap: their totals so far.
+                live = {"return": nxt.info.episode.reward, "distance": nxt.data.qpos[:, 0] - nxt.info.episode.start_x,
+                        "collisions": nxt.info.episode.collisions, "spheres": nxt.info.episode.spheres,
+                        "fell": jnp.zeros(episodes), "length": nxt.info.episode.length.astype(jnp.float32)}  # fmt: skip
+                finished = finished | first_end
+                frame = (nxt.data.qpos[0], nxt.info.layout.box_center[0], nxt.info.layout.goal_active[0],
+                         nxt.obs["depth"][0], finished[0])  # fmt: skip
+                return (nxt, finished, totals), (live, frame)
+
+            zeros = {k: jnp.zeros(episodes) for k in ("return", "distance", "collisions", "spheres", "fell", "length")}
+            (_, finished, totals), (live, frames) = jax.lax.scan(
+                body, (states, jnp.zeros(episodes, bool), zeros), jax.random.split(k_act, steps)
+            )
+            last = jax.tree.map(lambda x: x[-1], live)
+            totals = {k: jnp.where(finished, v, last[k]) for k, v in totals.items()}
+            return totals, jax.tree.map(lambda x: x[0], states), frames
+
+        totals, state0, frames = jax.device_get(run(jax.random.PRNGKey(eval_seed + s)))
+        per_seed.append(_summarise(totals, env))
+        if record and s == 0:
+            trajectory = {"state0": state0, "frames": frames}
+    summary = {k: _mean_std([p[k]["mean"] for p in per_seed if p[k]["mean"] is not None])
+               for k in per_seed[0]}  # fmt: skip
+    out = {"checkpoint": str(checkpoint), "step": first.step, "train_env": train_cfg.env.scene_name, "env": env_name,
+           "backbone": train_cfg.model.backbone, "episodes": episodes, "seeds": num_seeds, "steps": steps,
+           "deterministic": deterministic, "randomize": randomize, "per_seed": per_seed, "summary": summary}  # fmt: skip
+    if record:
+        out["trajectory"] = trajectory
+        out["env_object"] = env
+    return out
+
+
+def _mean_std(values) -> dict:
+    values = [v for v in values if v is not None]
+    if not values:
+        return {"mean": None, "std": None, "n": 0}
+    a = np.asarray(values, float)
+    return {"mean": float(a.mean()), "std": float(a.std()), "n": len(values)}
+
+
+def _summarise(totals: dict, env) -> dict:
+    """Per-seed statistics over episodes, in the paper's conventions."""
+    t = {k: np.asarray(v, float) for k, v in totals.items()}
+    collided = t["collisions"] > 0
+    has_obstacles = env.scene.obstacle != "none" or env.scene.wall_y > 0
+    return {
+        "return": _mean_std(t["return"]),
+        "collision_times": _mean_std(t["collisions"][collided]) if has_obstacles else _mean_std([]),
+        "distance": _mean_std(t["distance"]),
+        "spheres": _mean_std(t["spheres"]),
+        "fall_rate": _mean_std([t["fell"].mean()]),
+        "episode_length": _mean_std(t["length"]),
+    }
+
+
+def format_table(result: dict) -> str:
+    s = result["summary"]
+
+    def cell(k):
+        v = s[k]
+        return "--" if v["mean"] is None else f"{v['mean']:.2f} +/- {v['std']:.2f}"
+
+    head = f"{result['backbone']} trained on {result['train_env']}, evaluated on {result['env']} " \
+           f"({result['seeds']} seed(s) x {result['episodes']} episodes, {result['steps']} steps, " \
+           f"{'deterministic' if result['deterministic'] else 'stochastic'})"  # fmt: skip
+    rows = [("Return", cell("return")), ("Collision Times", cell("collision_times")),
+            ("Distance Moved (m)", cell("distance")), ("Spheres collected", cell("spheres")),
+            ("Fall rate", cell("fall_rate")), ("Episode length", cell("episode_length"))]  # fmt: skip
+    width = max(len(r[0]) for r in rows)
+    note = "(mean +/- std over seeds of the per-seed episode means; Collision Times over episodes with >= 1 collision)"
+    return "\n".join([head, *(f"  {a:<{width}}  {b}" for a, b in rows), note])
+
+
+def write_video(result: dict, path: str, size: int = 320) -> None:
+    """Third-person MuJoCo render of seed 0 / episode 0 beside its depth stack."""
+    import mujoco
+
+    env, traj = result["env_object"], result["trajectory"]
+    qpos, boxes, goals, depth, finished = traj["frames"]
+    state0 = traj["state0"]
+    try:
+        renderer = None
+        frames = []
+        for t in range(len(qpos)):
+            if t > 0 and finished[t - 1]:
+                break
+            layout = state0.info.layout.replace(box_center=boxes[t], goal_active=goals[t])
+            st = state0.replace(data=state0.data.replace(qpos=qpos[t]), info=state0.info.replace(layout=layout))
+            m, d = env.to_mujoco(st)
+            if renderer is None:
+                renderer = mujoco.Renderer(m, size, size)
+            cam = mujoco.MjvCamera()
+            cam.type, cam.lookat[:], cam.distance, cam.azimuth, cam.elevation = (
+                mujoco.mjtCamera.mjCAMERA_FREE, qpos[t][:3], 2.5, 200.0, -25.0)  # fmt: skip
+            renderer.update_scene(d, camera=cam)
+            rgb = renderer.render()
+            frames.append(np.concatenate([rgb, _depth_panel(depth[t], size)], axis=1))
+    except Exception as e:  # no GL context on this machine, most likely
+        raise RuntimeError(f"cannot render a video here ({type(e).__name__}: {e}); set MUJOCO_GL=egl on a GPU host") from None
+    _save_frames(frames, path, fps=int(round(1 / env.config.robot.ctrl_dt)))
+
+
+def _depth_panel(stack: np.ndarray, size: int) -> np.ndarray:
+    """(F, H, W) normalised depth -> (size, size, 3) uint8 grid, newest frame top-left."""
+    f = stack.shape[0]
+    cols = int(np.ceil(np.sqrt(f)))
+    rows = int(np.ceil(f / cols))
+    h, w = stack.shape[1:]
+    grid = np.zeros((rows * h, cols * w))
+    for i in range(f):
+        grid[(i // cols) * h:(i // cols + 1) * h, (i % cols) * w:(i % cols + 1) * w] = stack[i]
+    lo, hi = -3.0, 1.2  # normalised range of [0.3, 10] m
+    img = (255 * np.clip((grid - lo) / (hi - lo), 0, 1)).astype(np.uint8)
+    ry, rx = size // img.shape[0] or 1, size // img.shape[1] or 1
+    img = np.kron(img, np.ones((ry, rx), np.uint8))
+    out = np.zeros((size, size), np.uint8)
+    out[: img.shape[0], : img.shape[1]] = img[:size, :size]
+    return np.repeat(out[:, :, None], 3, axis=2)
+
+
+def _save_frames(frames, path: str, fps: int) -> None:
+    if path.endswith(".gif"):
+        from PIL import Image
+
+        images = [Image.fromarray(f) for f in frames[::2]]
+        images[0].save(path, save_all=True, append_images=images[1:], duration=int(2000 / fps), loop=0)
+        return
+    try:
+        import imageio.v2 as imageio
+    except ImportError:
+        raise RuntimeError(f"writing {path!r} needs imageio[ffmpeg]; use a .gif path instead") from None
+    imageio.mimwrite(path, frames, fps=fps)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from mjx_quad.checkpoint import CheckpointError
+
+    try:
+        result = evaluate(args.checkpoint, args.env, args.episodes, args.seeds, args.max_steps, args.deterministic,
+                          args.randomize, args.eval_seed, record=bool(args.video))  # fmt: skip
+    except (CheckpointError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(format_table(result))
+    if args.json:
+        Path(args.json).write_text(json.dumps({k: v for k, v in result.items() if k not in ("trajectory", "env_object")}, indent=2))
+    if args.video:
+        write_video(result, args.video)
+        print(f"video: {args.video}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,191 @@
+"""The five actor-critic backbones of the paper behind one factory, `make_policy`.
+
+    proprio (B, D_p) -> MLP -> linear -> 1 token ┐
+    depth (B, F, H, W) -> CNN -> 1x1 conv -> N tokens ┴> [prop; vis] -> L_m fusion layers
+        -> [y_prop; mean(y_vis)] -> head MLP -> output
+
+ssd_mamba2 fuses with Mamba2 layers (H = LN(Mamba2(H) + H)), transformer with post-norm
+self-attention layers; *_vision drop the proprio token (output mean(y_vis)); proprio_only feeds the
+proprio MLP features straight to the head. Policy and value are separate networks of the same
+architecture, as Brax PPO and the reference code.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from mjx_quad.models.config import BACKBONES, ModelConfig
+from mjx_quad.models.encoders import DepthPatchifier, Head, ProprioEncoder, cnn_token_grid
+from mjx_quad.models.mamba2 import Mamba2
+from mjx_quad.models.transformer import LAYER_NORM_EPS, TransformerLayer
+
+__all__ = ["BACKBONES", "ActorCritic", "make_policy", "uses_depth", "uses_proprio"]
+
+Params = Any  # {"policy": policy params pytree, "value": value params pytree}
+Obs = dict[str, jax.Array]  # {"proprio": (B, D_p), "depth": (B, F, H, W)}
+
+MAMBA_BACKBONES = ("ssd_mamba2", "mamba2_vision")
+TRANSFORMER_BACKBONES = ("transformer", "transformer_vision")
+
+
+def uses_proprio(backbone: str) -> bool:
+    return backbone in ("ssd_mamba2", "transformer", "proprio_only")
+
+
+def uses_depth(backbone: str) -> bool:
+    return backbone != "proprio_only"
+
+
+class Mamba2FusionLayer(nn.Module):
+    """H = LN(Mamba2(H) + H). tokens (B, L, d) -> (B, L, d)."""
+
+    config: ModelConfig
+
+    @nn.compact
+    def __call__(self, tokens: jax.Array) -> jax.Array:
+        c = self.config
+        mixed = Mamba2(
+            d_model=tokens.shape[-1],
+            d_state=c.d_state,
+            expand=c.expand,
+            head_dim=c.head_dim,
+            d_conv=c.d_conv,
+            chunk_size=c.chunk_size,
+            scan_impl=c.scan_impl,
+            name="mixer",
+        )(tokens)
+        return nn.LayerNorm(epsilon=LAYER_NORM_EPS, name="norm")(mixed + tokens)
+
+
+class BackboneNetwork(nn.Module):
+    """One network of the configured backbone. obs -> (B, output_size)."""
+
+    config: ModelConfig
+    output_size: int
+    final_scale: float
+
+    @nn.compact
+    def __call__(self, obs: Obs) -> jax.Array:
+        c = self.config
+        if c.backbone == "proprio_only":
+            features = ProprioEncoder(c.proprio_hidden, None, name="proprio")(obs["proprio"])
+        else:
+            tokens = DepthPatchifier(c.cnn_layers, c.token_width, name="depth")(obs["depth"])  # (B, N, d)
+            if uses_proprio(c.backbone):
+                proprio_token = ProprioEncoder(c.proprio_hidden, c.token_width, name="proprio")(
+                    obs["proprio"]
+                )
+                tokens = jnp.concatenate([proprio_token[:, None], tokens], axis=1)  # (B, 1 + N, d)
+            for index in range(c.num_layers):
+                if c.backbone in MAMBA_BACKBONES:
+                    tokens = Mamba2FusionLayer(c, name=f"fusion_{index}")(tokens)
+                else:
+                    tokens = TransformerLayer(c.num_heads, c.mlp_dim, name=f"fusion_{index}")(tokens)
+            if uses_proprio(c.backbone):
+                features = jnp.concatenate([tokens[:, 0], tokens[:, 1:].mean(axis=1)], axis=-1)  # (B, 2d)
+            else:
+                features = tokens.mean(axis=1)  # (B, d)
+        return Head(c.head_hidden, self.output_size, self.final_scale, name="head")(features)
+
+
+class GaussianPolicy(nn.Module):
+    """obs -> (mean (B, action_size), log_std (action_size,)), log_std state-independent."""
+
+    config: ModelConfig
+    action_size: int
+
+    @nn.compact
+    def __call__(self, obs: Obs) -> tuple[jax.Array, jax.Array]:
+        mean = BackboneNetwork(self.config, self.action_size, self.config.policy_init_scale, name="network")(
+            obs
+        )
+        log_std = self.param(
+            "log_std", nn.initializers.constant(self.config.init_log_std), (self.action_size,), jnp.float32
+        )
+        return mean, log_std
+
+
+class ValueNetwork(nn.Module):
+    """obs -> value (B,)."""
+
+    config: ModelConfig
+
+    @nn.compact
+    def __call__(self, obs: Obs) -> jax.Array:
+        return BackboneNetwork(self.config, 1, 1.0, name="network")(obs)[:, 0]
+
+
+class ActorCritic(NamedTuple):
+    """Pure functions of (params, obs); params = init(rng) = {"policy": ..., "value": ...}."""
+
+    init: Callable[[jax.Array], Params]
+    policy_apply: Callable[[Params, Obs], tuple[jax.Array, jax.Array]]  # -> mean (B, A), log_std (A,)
+    value_apply: Callable[[Params, Obs], jax.Array]  # -> value (B,)
+    # Policy network's Mamba2 activations: {"layer_i": {"dt": (B, L, H), "B": (B, L, N),
+    # "C": (B, L, N), "gate": (B, L, d_inner)}}; {} for backbones without Mamba2 layers.
+    intermediates: Callable[[Params, Obs], dict]
+
+
+def make_policy(
+    config: ModelConfig, proprio_size: int, depth_shape: tuple[int, int, int], action_size: int
+) -> ActorCritic:
+    """Actor and critic of `config.backbone` for proprio (B, proprio_size), depth (B, *depth_shape)
+    = (B, F, H, W) observations and `action_size` actions."""
+    config.validate()
+    for name, value in (("proprio_size", proprio_size), ("action_size", action_size)):
+        if not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be a positive int; got {value!r}")
+    depth_shape = tuple(depth_shape)
+    if len(depth_shape) != 3 or not all(isinstance(v, int) and v > 0 for v in depth_shape):
+        raise ValueError(f"depth_shape must be (frames, H, W) of positive ints; got {depth_shape!r}")
+    if uses_depth(config.backbone):
+        cnn_token_grid(depth_shape[1:], config.cnn_layers)
+    policy = GaussianPolicy(config, action_size)
+    value = ValueNetwork(config)
+
+    def check(obs: Obs) -> Obs:
+        # Shapes are static under jit, so these checks cost nothing at run time.
+        checked = {}
+        if uses_proprio(config.backbone):
+            proprio = obs["proprio"]
+            if proprio.ndim != 2 or proprio.shape[1] != proprio_size:
+                raise ValueError(f"obs['proprio'] must be (batch, {proprio_size}); got {proprio.shape}")
+            checked["proprio"] = proprio.astype(jnp.float32)
+        if uses_depth(config.backbone):
+            depth = obs["depth"]
+            if depth.ndim != 4 or depth.shape[1:] != depth_shape:
+                raise ValueError(
+                    f"obs['depth'] must be (batch, {', '.join(map(str, depth_shape))}); got {depth.shape}"
+                )
+            checked["depth"] = depth.astype(jnp.float32)
+        return checked
+
+    def init(rng: jax.Array) -> Params:
+        dummy = check({"proprio": jnp.zeros((1, proprio_size)), "depth": jnp.zeros((1, *depth_shape))})
+        policy_rng, value_rng = jax.random.split(rng)
+        return {
+            "policy": policy.init(policy_rng, dummy)["params"],
+            "value": value.init(value_rng, dummy)["params"],
+        }
+
+    def policy_apply(params: Params, obs: Obs) -> tuple[jax.Array, jax.Array]:
+        return policy.apply({"params": params["policy"]}, check(obs))
+
+    def value_apply(params: Params, obs: Obs) -> jax.Array:
+        return value.apply({"params": params["value"]}, check(obs))
+
+    def intermediates(params: Params, obs: Obs) -> dict:
+        _, state = policy.apply({"params": params["policy"]}, check(obs), mutable=["intermediates"])
+        sown = state.get("intermediates", {}).get("network", {})
+        return {
+            f"layer_{index}": {name: values[0] for name, values in sown[f"fusion_{index}"]["mixer"].items()}
+            for index in range(config.num_layers)
+            if f"fusion_{index}" in sown
+        }
+
+    return ActorCritic(init, policy_apply, value_apply, intermediates)

@@ -1,0 +1,280 @@
+"""Measurements behind `python -m mjx_quad.bench`: every timing is one jitted program, compiled
+first (compile time reported on its own), warmed up, then the median of several runs."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+import statistics
+import time
+from collections.abc import Callable
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_quad.config import PRESETS, RunConfig, apply_overrides, with_scene
+from mjx_quad.envs import make_env
+
+
+def device_name() -> str:
+    dev = jax.devices()[0]
+    if dev.platform == "cpu":
+        return f"CPU ({platform.processor() or platform.machine()}, {jax.device_count()} device)"
+    return getattr(dev, "device_kind", dev.platform)
+
+
+@dataclasses.dataclass
+class Timing:
+    compile_s: float
+    median_s: float
+    runs_s: list[float]
+
+
+def time_jitted(fn: Callable, *args, repeats: int = 5, warmup: int = 1) -> Timing:
+    """Compiles `fn` for `args`, then times `repeats` calls (after `warmup`) with block_until_ready."""
+    t0 = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    for _ in range(warmup):
+        jax.block_until_ready(compiled(*args))
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        runs.append(time.perf_counter() - t0)
+    return Timing(compile_s, statistics.median(runs), runs)
+
+
+def record(name: str, batch: int, figure: float, unit: str, timing: Timing | None = None, **extra) -> dict:
+    rec = {"name": name, "device": device_name(), "batch": batch, "figure": figure, "unit": unit}
+    if timing is not None:
+        rec["compile_s"] = round(timing.compile_s, 2)
+        rec["median_s"] = timing.median_s
+    rec.update(extra)
+    return rec
+
+
+def run_config(scene: str, overrides: list[str] = (), preset: str = "paper") -> RunConfig:
+    return apply_overrides(PRESETS[preset](with_scene(RunConfig(), scene)), list(overrides))
+
+
+# --------------------------------------------------------------------------------------------------
+# env: control steps per second
+# --------------------------------------------------------------------------------------------------
+
+
+def bench_env(scene: str, num_envs: int, steps: int, depth: bool, overrides=(), repeats: int = 3) -> dict:
+    """Control steps/s of `steps` batched env steps (random actions) in one lax.scan."""
+    cfg = run_config(scene, [f"env.depth.enabled={depth}", *overrides])
+    env = make_env(scene, cfg.env)
+    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
+    step = jax.vmap(env.step)
+
+    def rollout(states, rng):
+        def body(s, key):
+            action = 0.3 * jax.random.normal(key, (num_envs, env.action_size))
+            s = step(s, action)
+            return s, s.reward.mean()
+
+        return jax.lax.scan(body, states, jax.random.split(rng, steps))
+
+    timing = time_jitted(rollout, states, jax.random.PRNGKey(1), repeats=repeats)
+    name = f"env/{scene}/{'physics+depth' if depth else 'physics'}"
+    return record(name, num_envs, num_envs * steps / timing.median_s, "control steps/s", timing, steps=steps)
+
+
+# --------------------------------------------------------------------------------------------------
+# depth: frames per second, ours vs vmap(mjx.ray)
+# --------------------------------------------------------------------------------------------------
+
+
+def _posed_states(env, num_envs: int, seed: int = 0):
+    """Reset states with the robot yawed and pitched a little, so cameras look in many directions."""
+    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), num_envs))
+    k1, k2 = jax.random.split(jax.random.PRNGKey(seed + 1))
+    yaw = jax.random.uniform(k1, (num_envs,), minval=-0.6, maxval=0.6)
+    pitch = jax.random.uniform(k2, (num_envs,), minval=-0.1, maxval=0.1)
+    quat = jnp.stack([jnp.cos(yaw / 2) * jnp.cos(pitch / 2), -jnp.sin(yaw / 2) * jnp.sin(pitch / 2),
+                      jnp.cos(yaw / 2) * jnp.sin(pitch / 2), jnp.sin(yaw / 2) * jnp.cos(pitch / 2)], -1)  # fmt: skip
+    qpos = states.data.qpos.at[:, 3:7].set(quat)
+    return states.replace(data=states.data.replace(qpos=qpos))
+
+
+def bench_depth(scene: str, num_envs: int, overrides=(), repeats: int = 5, baseline: bool = True) -> list[dict]:
+    """64x64 (config) frames/s of our caster, and of vmap(mjx.ray) over the same scene."""
+    cfg = run_config(scene, overrides)
+    env = make_env(scene, cfg.env)
+    states = _posed_states(env, num_envs)
+    render = jax.vmap(env.render_depth)
+    ours = time_jitted(lambda s: render(s), states, repeats=repeats)
+    d = cfg.env.depth
+    out = [record(f"depth/{scene}/ours", num_envs, num_envs / ours.median_s, "frames/s", ours,
+                  resolution=f"{d.height}x{d.width}")]  # fmt: skip
+    if baseline:
+        mjx_fps, mjx_timing = _mjx_ray_fps(env, states, repeats=max(1, repeats // 2))
+        out.append(record(f"depth/{scene}/vmap(mjx.ray)", num_envs, mjx_fps, "frames/s", mjx_timing,
+                          resolution=f"{d.height}x{d.width}", ratio_ours_over_baseline=(num_envs / ours.median_s) / mjx_fps,
+                          note="mjx.ray skips heightfields" if env.grid is not None else ""))  # fmt: skip
+    return out
+
+
+def _mjx_ray_fps(env, states, repeats: int) -> tuple[float, Timing]:
+    """The baseline: MJX's own ray caster, one ray per pixel, vmapped over pixels and environments,
+    on the full model (every obstacle and goal as a geom) with the robot's geoms excluded by group."""
+    from mujoco import mjx
+
+    model = env._full_model.__copy__()
+    robot_geoms = model.geom_bodyid >= 1
+    robot_geoms &= np.isin(model.geom_bodyid, env._robot_bodies)
+    model.geom_group[robot_geoms] = 3
+    mx = mjx.put_model(model)
+    mocap_obst = _mocap_rows(model, "obstacle_")
+    mocap_goal = _mocap_rows(model, "goal_")
+    layout = states.info.layout
+    n = states.reward.shape[0]
+    park = jnp.array([0.0, 0.0, -50.0])
+
+    def make_data(qpos, centers, active, goals, goal_active):
+        mocap = jnp.zeros((model.nmocap, 3))
+        if len(mocap_obst):
+            mocap = mocap.at[mocap_obst].set(jnp.where(active[:, None], centers, park))
+        if len(mocap_goal):
+            mocap = mocap.at[mocap_goal].set(jnp.where(goal_active[:, None], goals, park))
+        dd = mjx.make_data(mx).replace(qpos=qpos, mocap_pos=mocap)
+        return mjx.kinematics(mx, dd)
+
+    centers = layout.box_center if env.scene.obstacle == "pillar" else layout.sphere_center
+    active = layout.box_active if env.scene.obstacle == "pillar" else layout.sphere_active
+    datas = jax.jit(jax.vmap(make_data))(states.data.qpos, centers, active, layout.goal_center, layout.goal_active)
+    rays = env._rays.reshape(-1, 3)
+    far = env.config.depth.far
+    groups = (1, 1, 1, 0, 0, 0)
+
+    def render(data, qpos):
+        cam_pos, cam_mat = env._camera_pose(qpos)
+        dirs = rays @ cam_mat.T
+        dist, _ = jax.vmap(lambda v: mjx.ray(mx, data, cam_pos, v, groups))(dirs)
+        return jnp.where(dist < 0, far, dist)
+
+    timing = time_jitted(jax.vmap(render), datas, states.data.qpos, repeats=repeats)
+    return n / timing.median_s, timing
+
+
+def _mocap_rows(model, prefix: str) -> np.ndarray:
+    from mjx_quad.envs.scenes import mocap_ids
+
+    return mocap_ids(model, prefix)
+
+
+# --------------------------------------------------------------------------------------------------
+# train: end-to-end env steps per second, and where the time goes
+# --------------------------------------------------------------------------------------------------
+
+
+def bench_train(scene: str, backbone: str, overrides=(), iterations: int = 3, breakdown: bool = True) -> list[dict]:
+    """Env-steps/s of the whole PPO iteration (rollout + GAE + SGD), plus programs that stop earlier
+    (physics only; + depth; + policy forward) whose differences say where the time goes."""
+    from mjx_quad.models.policies import make_policy
+    from mjx_quad.ppo.train_step import make_train_chunk
+
+    cfg = run_config(scene, [f"model.backbone={backbone}", *overrides])
+    if backbone == "proprio_only":
+        cfg = apply_overrides(cfg, ["env.depth.enabled=False"])
+    env = make_env(scene, cfg.env)
+    ac = make_policy(cfg.model, env.observation_shapes["proprio"][0], env.observation_shapes["depth"], env.action_size)
+    init, chunk = make_train_chunk(env, ac, cfg)
+    state = init(jax.random.split(jax.random.PRNGKey(0), cfg.train.num_seeds))
+    t0 = time.perf_counter()
+    compiled = chunk.lower(state).compile()
+    compile_s = time.perf_counter() - t0
+    state, _ = compiled(state)  # warm-up
+    jax.block_until_ready(state)
+    runs = []
+    for _ in range(iterations):
+        t0 = time.perf_counter()
+        state, metrics = compiled(state)
+        jax.block_until_ready(state)
+        runs.append(time.perf_counter() - t0)
+    steps = cfg.ppo.samples_per_iteration * cfg.train.iterations_per_call * cfg.train.num_seeds
+    median = statistics.median(runs)
+    out = [record(f"train/{scene}/{backbone}", cfg.ppo.num_envs, steps / median, "env steps/s",
+                  Timing(compile_s, median, runs), samples_per_iteration=cfg.ppo.samples_per_iteration)]  # fmt: skip
+    if breakdown:
+        out[0]["breakdown_s_per_iteration"] = _breakdown(env, ac, cfg, state, median / cfg.train.iterations_per_call)
+    return out
+
+
+def _breakdown(env, ac, cfg, state, iteration_s: float) -> dict:
+    """Seconds per iteration in physics, depth, network forward (rollout) and the PPO update."""
+    from mjx_quad.ppo.train_step import normalize_obs
+
+    n, T = cfg.ppo.num_envs, cfg.ppo.unroll_length
+    env_state = jax.tree.map(lambda x: x[0], state.env_state)
+    params = jax.tree.map(lambda x: x[0], state.params)
+    normalizer = jax.tree.map(lambda x: x[0], state.normalizer)
+    blind = make_env(env.scene_name, apply_overrides(cfg.env, ["depth.enabled=False"]))
+
+    def env_only(e):
+        def run(s, key):
+            def body(s, k):
+                s = jax.vmap(e.step)(s, 0.3 * jax.random.normal(k, (n, e.action_size)))
+                return s, s.reward.mean()
+
+            return jax.lax.scan(body, s, jax.random.split(key, T))
+
+        return run
+
+    def with_policy(s, key):
+        def body(s, k):
+            nobs = normalize_obs(normalizer, s.obs, cfg.ppo.obs_clip)
+            mean, log_std = ac.policy_apply(params, nobs)
+            v = ac.value_apply(params, nobs) + ac.value_apply(params, normalize_obs(normalizer, s.final_obs, cfg.ppo.obs_clip))
+            s = jax.vmap(env.step)(s, mean + jnp.exp(log_std) * jax.random.normal(k, mean.shape))
+            return s, v.mean()
+
+        return jax.lax.scan(body, s, jax.random.split(key, T))
+
+    key = jax.random.PRNGKey(3)
+    t_phys = time_jitted(env_only(blind), env_state, key, repeats=3).median_s
+    t_env = time_jitted(env_only(env), env_state, key, repeats=3).median_s if cfg.env.depth.enabled else t_phys
+    t_roll = time_jitted(with_policy, env_state, key, repeats=3).median_s
+    return {
+        "physics": t_phys, "depth": max(0.0, t_env - t_phys), "network_rollout": max(0.0, t_roll - t_env),
+        "update": max(0.0, iteration_s - t_roll), "iteration": iteration_s,
+    }
+
+
+def bench_latency(backbone: str, repeats: int = 200) -> dict:
+    """Batch-1 policy inference latency (deterministic action) on the default device."""
+    from mjx_quad.models.policies import make_policy
+
+    cfg = RunConfig()
+    ac = make_policy(cfg.model.__class__(backbone=backbone), 93, (cfg.env.depth.frames, cfg.env.depth.height,
+                     cfg.env.depth.width), 12)  # fmt: skip
+    params = ac.init(jax.random.PRNGKey(0))
+    obs = {"proprio": jnp.zeros((1, 93)), "depth": jnp.zeros((1, cfg.env.depth.frames, cfg.env.depth.height, cfg.env.depth.width))}
+    fn = jax.jit(lambda p, o: ac.policy_apply(p, o)[0])
+    jax.block_until_ready(fn(params, obs))
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(params, obs))
+        runs.append(time.perf_counter() - t0)
+    ms = 1000 * statistics.median(runs)
+    return record(f"latency/{backbone}", 1, ms, "ms", p90_ms=1000 * float(np.percentile(runs, 90)))
+
+
+def print_table(records: list[dict]) -> None:
+    rows = [(r["name"], str(r["batch"]), f"{r['figure']:,.1f}", r["unit"], f"{r.get('compile_s', float('nan')):.1f}",
+             f"{r['ratio_ours_over_baseline']:.1f}x" if "ratio_ours_over_baseline" in r else "") for r in records]  # fmt: skip
+    head = ("measurement", "batch", "figure", "unit", "compile s", "vs baseline")
+    widths = [max(len(x) for x in col) for col in zip(head, *rows)]
+    for row in (head, tuple("-" * w for w in widths), *rows):
+        print("  ".join(x.ljust(w) for x, w in zip(row, widths)))
+
+
+def emit(rec: dict) -> dict:
+    print(json.dumps(rec, default=float), flush=True)
+    return rec
+

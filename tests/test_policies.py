@@ -1,0 +1,155 @@
+"""make_policy: shapes, modality use, parameter counts against the paper, jit + grad."""
+
+import dataclasses
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_quad.models import BACKBONES, ModelConfig, make_policy
+
+SMOKE_CNN = ((16, 4, 2), (32, 3, 2))  # 16 -> 7 -> 3: 9 tokens
+SIZES = {
+    "paper": (93, (4, 64, 64), 12, ModelConfig()),
+    "smoke": (10, (4, 16, 16), 3, ModelConfig(cnn_layers=SMOKE_CNN)),
+}
+# The paper's Table "Model complexity" (actor parameters). They are reproduced exactly by the
+# reference code's sizes, not the paper's text: token width 64, 84-D proprio, 6-D action (paired
+# legs), and Mamba2 d_state 16, expand 2, 8 heads of 16 (the only head/state split that fits).
+PAPER_PARAMS = {
+    "ssd_mamba2": 342_940,
+    "transformer": 386_476,
+    "transformer_vision": 266_092,
+    "mamba2_vision": 222_556,
+    "proprio_only": 220_684,
+}
+
+
+def count(tree) -> int:
+    return sum(x.size for x in jax.tree.leaves(tree))
+
+
+@functools.cache
+def build(backbone, size):
+    """(sizes, ActorCritic, params, evaluate) shared by the tests, because compiling is most of
+    their cost on CPU. evaluate(params, obs) -> (mean, log_std, value, grads of a scalar loss)."""
+    proprio_size, depth_shape, action_size, base = SIZES[size]
+    ac = make_policy(dataclasses.replace(base, backbone=backbone), proprio_size, depth_shape, action_size)
+    params = ac.init(jax.random.key(0))
+
+    def loss(params, obs):
+        mean, log_std = ac.policy_apply(params, obs)
+        value = ac.value_apply(params, obs)
+        return jnp.sum(mean**2) + jnp.sum(log_std) + jnp.sum(value**2), (mean, log_std, value)
+
+    @jax.jit
+    def evaluate(params, obs):
+        if size == "paper":  # gradients at the smoke size only: compiling them dominates on CPU
+            return (*loss(params, obs)[1], None)
+        (_, outputs), grads = jax.value_and_grad(loss, has_aux=True)(params, obs)
+        return (*outputs, grads)
+
+    return (proprio_size, depth_shape, action_size), ac, params, evaluate
+
+
+def random_obs(key, batch, proprio_size, depth_shape):
+    k1, k2 = jax.random.split(key)
+    return {
+        "proprio": jax.random.normal(k1, (batch, proprio_size)),
+        "depth": jax.random.normal(k2, (batch, *depth_shape)),
+    }
+
+
+@pytest.mark.parametrize("size", ["paper", "smoke"])
+@pytest.mark.parametrize("backbone", BACKBONES)
+def test_shapes_and_modality_dependence(backbone, size):
+    (proprio_size, depth_shape, action_size), ac, params, evaluate = build(backbone, size)
+    obs = random_obs(jax.random.key(1), 3, proprio_size, depth_shape)
+    mean, log_std, value, grads = evaluate(params, obs)
+    assert mean.shape == (3, action_size) and log_std.shape == (action_size,) and value.shape == (3,)
+    assert all(a.dtype == jnp.float32 for a in (mean, log_std, value))
+    np.testing.assert_allclose(log_std, math.log(0.125), rtol=1e-6)
+    assert np.abs(mean).max() < 0.1  # small final layer: initial actions near zero
+    assert np.all(np.isfinite(value))
+    if grads is not None:
+        assert all(np.all(np.isfinite(g)) for g in jax.tree.leaves(grads))
+        # Every parameter of both networks gets a gradient (unused modalities have none).
+        assert all(np.abs(g).max() > 0 for g in jax.tree.leaves(grads)), backbone
+
+    changed_proprio = dict(obs, proprio=obs["proprio"] + 1.0)
+    changed_depth = dict(obs, depth=-obs["depth"])
+    proprio_effect = np.abs(evaluate(params, changed_proprio)[2] - value).max()
+    depth_effect = np.abs(evaluate(params, changed_depth)[2] - value).max()
+    expect_proprio = backbone in ("ssd_mamba2", "transformer", "proprio_only")
+    expect_depth = backbone != "proprio_only"
+    assert (proprio_effect > 1e-6) == expect_proprio, proprio_effect
+    assert (depth_effect > 1e-6) == expect_depth, depth_effect
+    if not expect_depth:  # a missing unused modality is fine
+        assert ac.value_apply(params, {"proprio": obs["proprio"]}).shape == (3,)
+
+
+@pytest.mark.parametrize("backbone", BACKBONES)
+def test_actor_parameter_counts_match_paper_at_reference_code_sizes(backbone):
+    config = ModelConfig(backbone=backbone, token_width=64, head_dim=16)
+    params = jax.eval_shape(make_policy(config, 84, (4, 64, 64), 6).init, jax.random.key(0))
+    assert count(params["policy"]) == PAPER_PARAMS[backbone]
+    # The critic is the same network with a 1-unit output layer and no log_std.
+    assert count(params["policy"]) - count(params["value"]) == (6 - 1) * (256 + 1) + 6
+
+
+def test_parameter_counts_at_paper_text_sizes():
+    counts = {}
+    for backbone in BACKBONES:
+        ac = make_policy(ModelConfig(backbone=backbone), 93, (4, 64, 64), 12)
+        params = jax.eval_shape(ac.init, jax.random.key(0))
+        counts[backbone] = count(params["policy"])
+    # Width 128 (the paper's text) roughly doubles every fusion layer, so counts land between the
+    # paper's table (width 64) and three times it; the orderings of the paper's table hold.
+    for backbone, paper in PAPER_PARAMS.items():
+        assert paper <= counts[backbone] < 3 * paper, (backbone, counts[backbone])
+    assert counts["proprio_only"] < counts["mamba2_vision"] < counts["transformer_vision"]
+    assert counts["transformer_vision"] < counts["ssd_mamba2"] < counts["transformer"]
+
+
+def test_vmap_over_observations_matches_batch():
+    (proprio_size, depth_shape, _), ac, params, evaluate = build("ssd_mamba2", "smoke")
+    obs = random_obs(jax.random.key(3), 4, proprio_size, depth_shape)
+    per_obs = jax.vmap(
+        lambda p, o: ac.value_apply(p, jax.tree.map(lambda x: x[None], o))[0], in_axes=(None, 0)
+    )
+    single = jax.jit(per_obs)(params, obs)
+    np.testing.assert_allclose(single, evaluate(params, obs)[2], atol=1e-5)
+
+
+def test_intermediates_per_mamba_layer():
+    (proprio_size, depth_shape, _), ac, params, _ = build("ssd_mamba2", "smoke")
+    obs = random_obs(jax.random.key(4), 2, proprio_size, depth_shape)
+    inter = jax.jit(ac.intermediates)(params, obs)
+    L, H, d_inner = 1 + 9, 2 * 128 // 32, 2 * 128
+    assert sorted(inter) == ["layer_0", "layer_1"]
+    for layer in inter.values():
+        shapes = {k: v.shape for k, v in layer.items()}
+        assert shapes == {"dt": (2, L, H), "B": (2, L, 16), "C": (2, L, 16), "gate": (2, L, d_inner)}
+    _, ac, params, _ = build("transformer", "smoke")
+    assert jax.jit(ac.intermediates)(params, obs) == {}
+
+
+def test_bad_inputs_raise_clear_errors():
+    with pytest.raises(ValueError, match="unknown backbone 'foo'; valid: ssd_mamba2, transformer, "):
+        make_policy(ModelConfig(backbone="foo"), 93, (4, 64, 64), 12)
+    with pytest.raises(ValueError, match="no visual tokens"):
+        make_policy(ModelConfig(), 10, (4, 16, 16), 3)  # the Nature CNN's 8x8 s4 + 4x4 s2 + 3x3 leaves 0
+    # proprio_only never builds the CNN, so any depth shape is accepted.
+    make_policy(ModelConfig(backbone="proprio_only"), 10, (4, 16, 16), 3)
+    with pytest.raises(ValueError, match="temporal=True"):
+        make_policy(ModelConfig(temporal=True), 93, (4, 64, 64), 12)
+    with pytest.raises(ValueError, match="unknown scan_impl"):
+        ModelConfig(scan_impl="cuda").validate()
+    with pytest.raises(ValueError, match="head_dim 48 must divide"):
+        ModelConfig(head_dim=48).validate()
+    _, ac, params, _ = build("ssd_mamba2", "smoke")
+    with pytest.raises(ValueError, match=r"obs\['depth'\] must be \(batch, 4, 16, 16\)"):
+        ac.policy_apply(params, random_obs(jax.random.key(0), 2, 10, (4, 32, 32)))
