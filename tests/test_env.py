@@ -202,7 +202,7 @@ def test_lateral_friction_changes_sliding(thin):
     xfrc = settled.data.xfrc_applied.at[:, env._trunk, 1].set(30.0)
     states, _ = _run(step, _set(settled, d_xfrc_applied=xfrc), jnp.zeros((BATCH, 12)), 20)
     slide = np.asarray(states.data.qpos[:, 1] - settled.data.qpos[:, 1])
-    assert slide[0] > slide[1] + 0.05, slide
+    assert slide[0] > 1.5 * slide[1] and slide[0] > slide[1] + 0.02, slide
 
 
 def test_randomisation_samples_within_ranges(thin):
