@@ -31,7 +31,7 @@ def numpy_mamba2(params, u, d_state, head_dim, d_conv):
     silu = lambda v: v / (1 + np.exp(-v))
     d_inner = p["norm_scale"].shape[0]
     H = d_inner // head_dim
-    proj = u @ p["in_proj"]["kernel"]
+    proj = u @ p["in_proj"]
     z, xbc, dt_raw = proj[:, :d_inner], proj[:, d_inner : 2 * d_inner + 2 * d_state], proj[:, -H:]
     conv = np.zeros_like(xbc)
     for t in range(len(u)):
@@ -50,7 +50,7 @@ def numpy_mamba2(params, u, d_state, head_dim, d_conv):
         y[t] = state @ C[t] + p["D"][:, None] * x[t]
     y = y.reshape(len(u), d_inner) * silu(z)
     y = y / np.sqrt(np.mean(y**2, axis=-1, keepdims=True) + 1e-5) * p["norm_scale"]
-    return y @ p["out_proj"]["kernel"]
+    return y @ p["out_proj"]
 
 
 @pytest.mark.parametrize("scan_impl", ["chunked", "scan"])

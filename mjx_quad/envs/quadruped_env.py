@@ -390,9 +390,11 @@ class QuadrupedEnv:
 
     def _cast(self, layout: Layout, cam_pos: jax.Array, cam_mat: jax.Array) -> jax.Array:
         d = self.config.depth
+        # Terrain heights are generated in [0, max_height]: static bounds spare a reduction per frame.
+        bounds = (0.0, self.grid.max_height) if self.grid is not None else None
         return depth_lib.render_depth(
             self.depth_scene(layout), cam_pos, cam_mat, self._rays, d.near, d.far,
-            max_boxes=d.max_boxes, max_spheres=d.max_spheres, hfield_steps=d.hfield_steps,
+            max_boxes=d.max_boxes, max_spheres=d.max_spheres, hfield_steps=d.hfield_steps, hfield_bounds=bounds,
         )  # fmt: skip
 
     def _render_frame(self, data: mjx.Data, info: EnvInfo, rng: jax.Array) -> jax.Array:

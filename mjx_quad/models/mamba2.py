@@ -49,20 +49,76 @@ def a_log_init(a_min: float = 1.0, a_max: float = 16.0):
     return init
 
 
-@functools.partial(jax.jit, static_argnames=("scan_impl", "chunk_size"))
-def batched_ssd(
-    x: jax.Array, dt: jax.Array, A: jax.Array, B: jax.Array, C: jax.Array, scan_impl: str, chunk_size: int
-) -> jax.Array:
-    """SSD over a batch: x (batch, L, H, P), dt (batch, L, H), A (H,), B, C (batch, L, N) -> y like x.
+class Mamba2Params(NamedTuple):
+    """in_proj (d_model, 2 d_inner + 2 N + H), conv_weight (d_conv, conv_dim), conv_bias (conv_dim,),
+    dt_bias, A_log, D (H,), norm_scale (d_inner,), out_proj (d_inner, d_model); conv_dim = d_inner + 2 N."""
 
-    Jitted on its own so that eager use (e.g. Flax init outside jit) compiles it once instead of
-    dispatching dozens of small ops; under an outer jit it is simply inlined.
-    """
-    if scan_impl == "chunked":
-        ssd = functools.partial(ssd_chunked, chunk_size=chunk_size)
-    else:
-        ssd = ssd_scan
-    return jax.vmap(ssd, in_axes=(0, 0, None, 0, 0))(x, dt, A, B, C)[0]
+    in_proj: jax.Array
+    conv_weight: jax.Array
+    conv_bias: jax.Array
+    dt_bias: jax.Array
+    A_log: jax.Array
+    D: jax.Array
+    norm_scale: jax.Array
+    out_proj: jax.Array
+
+
+def _project(p: Mamba2Params, u: jax.Array, d_state: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """u (..., d_model) -> z (..., d_inner), xBC (..., conv_dim), dt_raw (..., H)."""
+    d_inner = p.norm_scale.shape[0]
+    return jnp.split(u @ p.in_proj, [d_inner, 2 * d_inner + 2 * d_state], axis=-1)
+
+
+def _selective_inputs(p: Mamba2Params, xbc: jax.Array, dt_raw: jax.Array, head_dim: int, d_state: int):
+    """Conv output xBC (..., conv_dim), dt_raw (..., H) -> x (..., H, P), dt (..., H), B, C (..., N)."""
+    d_inner = p.norm_scale.shape[0]
+    x, B, C = jnp.split(jax.nn.silu(xbc), [d_inner, d_inner + d_state], axis=-1)
+    dt = jax.nn.softplus(dt_raw + p.dt_bias)
+    return x.reshape(*x.shape[:-1], d_inner // head_dim, head_dim), dt, B, C
+
+
+def _gated_output(p: Mamba2Params, y: jax.Array, x: jax.Array, z: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """SSD output y (..., H, P) + D x -> RMSNorm(y * silu(z)) -> out_proj: ((..., d_model), gate)."""
+    y = y + p.D[:, None] * x
+    gate = jax.nn.silu(z)
+    y = y.reshape(*y.shape[:-2], -1) * gate
+    y = y * jax.lax.rsqrt(jnp.mean(jnp.square(y), axis=-1, keepdims=True) + 1e-5) * p.norm_scale
+    return y @ p.out_proj, gate
+
+
+# Jitted on their own so that eager use (Flax init outside jit, notebooks) compiles one program
+# instead of dispatching dozens of small ops; under an outer jit they are inlined.
+@functools.partial(jax.jit, static_argnames=("head_dim", "d_state", "scan_impl", "chunk_size"))
+def mamba2_forward(
+    p: Mamba2Params, u: jax.Array, head_dim: int, d_state: int, scan_impl: str, chunk_size: int
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """u (batch, L, d_model) -> (out (batch, L, d_model), {dt (batch, L, H), B, C (batch, L, N),
+    gate (batch, L, d_inner)})."""
+    z, xbc, dt_raw = _project(p, u, d_state)
+    # Causal depthwise conv: token t sees inputs t - d_conv + 1 .. t, zeros before the start.
+    d_conv, L = p.conv_weight.shape[0], u.shape[1]
+    padded = jnp.pad(xbc, ((0, 0), (d_conv - 1, 0), (0, 0)))
+    xbc = sum(padded[:, k : k + L] * p.conv_weight[k] for k in range(d_conv)) + p.conv_bias
+    x, dt, B, C = _selective_inputs(p, xbc, dt_raw, head_dim, d_state)
+    ssd = functools.partial(ssd_chunked, chunk_size=chunk_size) if scan_impl == "chunked" else ssd_scan
+    y, _ = jax.vmap(ssd, in_axes=(0, 0, None, 0, 0))(x, dt, -jnp.exp(p.A_log), B, C)
+    out, gate = _gated_output(p, y, x, z)
+    return out, {"dt": dt, "B": B, "C": C, "gate": gate}
+
+
+@functools.partial(jax.jit, static_argnames=("head_dim", "d_state"))
+def mamba2_step(
+    p: Mamba2Params, u: jax.Array, cache: Mamba2Cache, head_dim: int, d_state: int
+) -> tuple[jax.Array, Mamba2Cache]:
+    """One token u (batch, d_model) -> (out (batch, d_model), new cache)."""
+    z, xbc, dt_raw = _project(p, u, d_state)
+    window = jnp.concatenate([cache.conv_state, xbc[:, None]], axis=1)  # (batch, d_conv, conv_dim)
+    xbc = jnp.einsum("bkc,kc->bc", window, p.conv_weight) + p.conv_bias
+    x, dt, B, C = _selective_inputs(p, xbc, dt_raw, head_dim, d_state)
+    step = jax.vmap(ssd_step, in_axes=(0, 0, 0, None, 0, 0))
+    y, ssm_state = step(cache.ssm_state, x, dt, -jnp.exp(p.A_log), B, C)
+    out, _ = _gated_output(p, y, x, z)
+    return out, Mamba2Cache(conv_state=window[:, 1:], ssm_state=ssm_state)
 
 
 def _conv_init(fan_in: int):
@@ -72,17 +128,18 @@ def _conv_init(fan_in: int):
 
 
 class Mamba2(nn.Module):
-    """One Mamba2 mixer. __call__: u (batch, L, d_model) -> (batch, L, d_model).
+    """One Mamba2 mixer holding its parameters; the maths is `mamba2_forward` / `mamba2_step`.
 
-    Sows into 'intermediates' (get them with `apply(..., mutable=['intermediates'])`; each entry is
-    a 1-tuple): dt (batch, L, H) selectivity step sizes, B (batch, L, N) input selectivity,
-    C (batch, L, N) output selectivity, gate (batch, L, d_inner) = silu(z).
+    __call__: u (batch, L, d_model) -> (batch, L, d_model). Sows into 'intermediates' (get them
+    with `apply(..., mutable=['intermediates'])`; each entry is a 1-tuple): dt (batch, L, H)
+    selectivity step sizes, B (batch, L, N) input selectivity, C (batch, L, N) output selectivity,
+    gate (batch, L, d_inner) = silu(z).
     """
 
     d_model: int
     d_state: int = 16
     expand: int = 2
-    head_dim: int = 16
+    head_dim: int = 32
     d_conv: int = 4
     chunk_size: int = 64
     scan_impl: str = "chunked"
@@ -108,51 +165,27 @@ class Mamba2(nn.Module):
             )
         if self.d_conv < 1:
             raise ValueError(f"d_conv must be >= 1; got {self.d_conv}")
-        H = self.num_heads
-        self.in_proj = nn.Dense(2 * self.d_inner + 2 * self.d_state + H, use_bias=False, name="in_proj")
-        self.conv_weight = self.param("conv_weight", _conv_init(self.d_conv), (self.d_conv, self.conv_dim))
-        self.conv_bias = self.param("conv_bias", _conv_init(self.d_conv), (self.conv_dim,))
-        self.dt_bias = self.param("dt_bias", dt_bias_init(), (H,))
-        self.A_log = self.param("A_log", a_log_init(), (H,))
-        self.D = self.param("D", nn.initializers.ones, (H,))
-        self.norm_scale = self.param("norm_scale", nn.initializers.ones, (self.d_inner,))
-        self.out_proj = nn.Dense(self.d_model, use_bias=False, name="out_proj")
-
-    def _split_projection(self, zxbcdt: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-        """(..., 2 d_inner + 2 N + H) -> z (..., d_inner), xBC (..., conv_dim), dt_raw (..., H)."""
-        return jnp.split(zxbcdt, [self.d_inner, self.d_inner + self.conv_dim], axis=-1)
-
-    def _split_xbc(self, xbc: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-        """(..., conv_dim) -> x (..., H, P), B (..., N), C (..., N)."""
-        x, B, C = jnp.split(xbc, [self.d_inner, self.d_inner + self.d_state], axis=-1)
-        return x.reshape(*x.shape[:-1], self.num_heads, self.head_dim), B, C
-
-    def _gated_output(self, y: jax.Array, x: jax.Array, z: jax.Array) -> tuple[jax.Array, jax.Array]:
-        """SSD output y (..., H, P) plus D skip, gated RMSNorm, out_proj -> ((..., d_model), gate)."""
-        y = y + self.D[:, None] * x
-        gate = nn.silu(z)
-        y = y.reshape(*y.shape[:-2], self.d_inner) * gate
-        y = y * jax.lax.rsqrt(jnp.mean(jnp.square(y), axis=-1, keepdims=True) + 1e-5) * self.norm_scale
-        return self.out_proj(y), gate
+        H, lecun = self.num_heads, nn.initializers.lecun_normal()  # lecun: nn.Dense's default
+        self.weights = Mamba2Params(
+            in_proj=self.param("in_proj", lecun, (self.d_model, self.d_inner + self.conv_dim + H)),
+            conv_weight=self.param("conv_weight", _conv_init(self.d_conv), (self.d_conv, self.conv_dim)),
+            conv_bias=self.param("conv_bias", _conv_init(self.d_conv), (self.conv_dim,)),
+            dt_bias=self.param("dt_bias", dt_bias_init(), (H,)),
+            A_log=self.param("A_log", a_log_init(), (H,)),
+            D=self.param("D", nn.initializers.ones, (H,)),
+            norm_scale=self.param("norm_scale", nn.initializers.ones, (self.d_inner,)),
+            out_proj=self.param("out_proj", lecun, (self.d_inner, self.d_model)),
+        )
 
     def __call__(self, u: jax.Array) -> jax.Array:
         """u (batch, L, d_model) -> (batch, L, d_model)."""
         if u.ndim != 3 or u.shape[-1] != self.d_model:
             raise ValueError(f"Mamba2 input must be (batch, L, d_model={self.d_model}); got {u.shape}")
-        z, xbc, dt_raw = self._split_projection(self.in_proj(u))
-        # Causal depthwise conv: token t sees inputs t - d_conv + 1 .. t, zeros before the start.
-        L = u.shape[1]
-        padded = jnp.pad(xbc, ((0, 0), (self.d_conv - 1, 0), (0, 0)))
-        xbc = sum(padded[:, k : k + L] * self.conv_weight[k] for k in range(self.d_conv)) + self.conv_bias
-        x, B, C = self._split_xbc(nn.silu(xbc))
-        dt = jax.nn.softplus(dt_raw + self.dt_bias)  # (batch, L, H)
-        A = -jnp.exp(self.A_log)
-        y = batched_ssd(x, dt, A, B, C, scan_impl=self.scan_impl, chunk_size=self.chunk_size)
-        out, gate = self._gated_output(y, x, z)
-        self.sow("intermediates", "dt", dt)
-        self.sow("intermediates", "B", B)
-        self.sow("intermediates", "C", C)
-        self.sow("intermediates", "gate", gate)
+        out, intermediates = mamba2_forward(
+            self.weights, u.astype(jnp.float32), self.head_dim, self.d_state, self.scan_impl, self.chunk_size
+        )
+        for name, value in intermediates.items():
+            self.sow("intermediates", name, value)
         return out
 
     def initial_cache(self, batch_size: int) -> Mamba2Cache:
@@ -166,12 +199,4 @@ class Mamba2(nn.Module):
         """One token: u (batch, d_model), cache -> (output (batch, d_model), new cache)."""
         if u.ndim != 2 or u.shape[-1] != self.d_model:
             raise ValueError(f"Mamba2.step input must be (batch, d_model={self.d_model}); got {u.shape}")
-        z, xbc, dt_raw = self._split_projection(self.in_proj(u))
-        window = jnp.concatenate([cache.conv_state, xbc[:, None]], axis=1)  # (batch, d_conv, conv_dim)
-        xbc = jnp.einsum("bkc,kc->bc", window, self.conv_weight) + self.conv_bias
-        x, B, C = self._split_xbc(nn.silu(xbc))
-        dt = jax.nn.softplus(dt_raw + self.dt_bias)
-        A = -jnp.exp(self.A_log)
-        y, ssm_state = jax.vmap(ssd_step, in_axes=(0, 0, 0, None, 0, 0))(cache.ssm_state, x, dt, A, B, C)
-        out, _ = self._gated_output(y, x, z)
-        return out, Mamba2Cache(conv_state=window[:, 1:], ssm_state=ssm_state)
+        return mamba2_step(self.weights, u.astype(jnp.float32), cache, self.head_dim, self.d_state)

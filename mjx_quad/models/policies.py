@@ -150,6 +150,14 @@ def make_policy(
 
     def check(obs: Obs) -> Obs:
         # Shapes are static under jit, so these checks cost nothing at run time.
+        needed = [
+            k for k, used in (("proprio", uses_proprio), ("depth", uses_depth)) if used(config.backbone)
+        ]
+        missing = [k for k in needed if k not in obs]
+        if missing:
+            raise ValueError(
+                f"obs lacks {missing} needed by backbone {config.backbone!r}; got keys {sorted(obs)}"
+            )
         checked = {}
         if uses_proprio(config.backbone):
             proprio = obs["proprio"]
