@@ -26,7 +26,7 @@ test: $(STAMP)
 
 smoke-test: $(STAMP)
 	$(PY) -m mjx_quad.train --env rugged --model ssd_mamba2 --preset smoke --run-dir runs/smoke --overwrite
-	$(PY) -m mjx_quad.evaluate --checkpoint runs/smoke --env rugged --episodes 2 --max-steps 50
+	$(PY) -m mjx_quad.evaluate --checkpoint runs/smoke --env rugged --episodes 4
 
 lint: $(STAMP)
 	$(PY) -m ruff check mjx_quad tests experiments

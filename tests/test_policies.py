@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from mjx_quad.models import BACKBONES, ModelConfig, make_policy
+from mjx_quad.models.encoders import cnn_token_grid
 
 SMOKE_CNN = ((16, 4, 2), (32, 3, 2))  # 16 -> 7 -> 3: 9 tokens
 SIZES = {
@@ -135,6 +136,13 @@ def test_intermediates_per_mamba_layer():
         assert shapes == {"dt": (2, L, H), "B": (2, L, 16), "C": (2, L, 16), "gate": (2, L, d_inner)}
     _, ac, params, _ = build("transformer", "smoke")
     assert jax.jit(ac.intermediates)(params, obs) == {}
+
+
+def test_cnn_token_grids():
+    # Nature CNN: (64 - 8) // 4 + 1 = 15, (15 - 4) // 2 + 1 = 6, 6 - 3 + 1 = 4 -> 16 tokens.
+    assert cnn_token_grid((64, 64), ModelConfig().cnn_layers) == (4, 4)
+    assert cnn_token_grid((16, 16), SMOKE_CNN) == (3, 3)  # 16 -> 7 -> 3
+    assert cnn_token_grid((48, 64), ModelConfig().cnn_layers) == (2, 4)  # non-square frames
 
 
 def test_bad_inputs_raise_clear_errors():
