@@ -81,9 +81,10 @@ def main(argv: list[str] | None = None) -> int:
                 for rec in perf.bench_depth(scene, n, base, repeats=1 if quick else 5, baseline=not args.no_baseline):
                     emit(rec)
     if "model" in suites:
-        from mjx_quad import complexity
-
-        for rec in complexity.benchmark_records(quick=quick, backbones=backbones):
+        for backbone in backbones:
+            for rec in perf.bench_model(backbone, 16 if quick else 1024, repeats=2 if quick else 10):
+                emit(rec)
+        for rec in perf.bench_token_sweep(quick):
             emit(rec)
     if "train" in suites:
         train_base = base + (["ppo.num_envs=8", "ppo.unroll_length=4", "ppo.minibatch_size=16", "ppo.num_epochs=1",

@@ -278,3 +278,49 @@ def emit(rec: dict) -> dict:
     print(json.dumps(rec, default=float), flush=True)
     return rec
 
+
+
+# --------------------------------------------------------------------------------------------------
+# model: forward / forward+backward per backbone, and the token-count sweep
+# --------------------------------------------------------------------------------------------------
+
+
+def bench_model(backbone: str, batch: int, repeats: int = 10, overrides=()) -> list[dict]:
+    """Actor+critic forward (a rollout step) and PPO-loss forward+backward (an SGD step) at the
+    paper's input sizes, with the compiled program's device memory."""
+    from mjx_quad.complexity import memory_bytes_of
+    from mjx_quad.models.policies import make_policy
+
+    cfg = apply_overrides(RunConfig(), [f"model.backbone={backbone}", *overrides])
+    d = cfg.env.depth
+    ac = make_policy(cfg.model, 93, (d.frames, d.height, d.width), 12)
+    params = ac.init(jax.random.PRNGKey(0))
+    k1, k2 = jax.random.split(jax.random.PRNGKey(1))
+    obs = {"proprio": jax.random.normal(k1, (batch, 93)), "depth": jax.random.normal(k2, (batch, d.frames, d.height, d.width))}
+
+    def forward(p, o):
+        mean, _ = ac.policy_apply(p, o)
+        return mean, ac.value_apply(p, o)
+
+    def loss(p, o):
+        mean, log_std = ac.policy_apply(p, o)
+        return jnp.mean(mean**2) + jnp.mean(log_std) + jnp.mean(ac.value_apply(p, o) ** 2)
+
+    out = []
+    for name, fn in (("forward", forward), ("forward+backward", jax.grad(loss))):
+        timing = time_jitted(fn, params, obs, repeats=repeats)
+        mem = memory_bytes_of(jax.jit(fn).lower(params, obs).compile()) / 2**20
+        out.append(record(f"model/{backbone}/{name}", batch, batch / timing.median_s, "samples/s", timing,
+                          ms=1000 * timing.median_s, compiled_memory_mb=mem))  # fmt: skip
+    return out
+
+
+def bench_token_sweep(quick: bool) -> list[dict]:
+    """One SSD-Mamba2 layer (chunked and associative scan) vs one attention layer, width 128."""
+    from mjx_quad.complexity import scaling_sweep
+    from mjx_quad.models.config import ModelConfig
+
+    tokens, batch = ((17, 65), 2) if quick else ((17, 65, 257, 1025, 4097), 64)
+    rows = scaling_sweep(tokens, batch, 3 if quick else 10, ModelConfig(), with_forward=not quick)
+    return [record(f"tokens/{r['layer']}/{r['tokens']}", r["batch"], r["train_ms"] if r["train_ms"] is not None
+                   else float("nan"), "ms fwd+bwd", forward_ms=r["forward_ms"], train_mb=r["train_mb"]) for r in rows]  # fmt: skip

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import shutil
 import sys
@@ -24,6 +25,9 @@ import numpy as np
 
 from mjx_quad.config import PRESETS, SCENES, RunConfig, apply_overrides, to_dict, with_scene
 from mjx_quad.models.config import BACKBONES
+
+
+_COMPILED: dict = {}  # RunConfig -> compiled training chunk (one process, several runs: tests)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -127,19 +131,26 @@ def _config_diff(a, b, prefix: str = "") -> list[str]:
     return out
 
 
+@functools.lru_cache(maxsize=4)
+def _programs(config: RunConfig):
+    """(init, chunk) jitted for `config`; cached so repeated runs in one process compile once."""
+    from mjx_quad.envs import make_env
+    from mjx_quad.models.policies import make_policy
+    from mjx_quad.ppo.train_step import make_train_chunk
+
+    env = make_env(config.env.scene_name, config.env)
+    ac = make_policy(config.model, env.observation_shapes["proprio"][0], env.observation_shapes["depth"], env.action_size)
+    return make_train_chunk(env, ac, config)
+
+
 def train(config: RunConfig, run_dir: Path, resume: bool = False) -> int:
     import jax
     from tensorboardX import SummaryWriter
 
     from mjx_quad import checkpoint
-    from mjx_quad.envs import make_env
-    from mjx_quad.models.policies import make_policy
-    from mjx_quad.ppo.train_step import make_train_chunk
 
     ppo, tr = config.ppo, config.train
-    env = make_env(config.env.scene_name, config.env)
-    ac = make_policy(config.model, env.observation_shapes["proprio"][0], env.observation_shapes["depth"], env.action_size)
-    init, chunk = make_train_chunk(env, ac, config)
+    init, chunk = _programs(config)
     seed_keys = jax.vmap(jax.random.PRNGKey)(np.arange(tr.seed, tr.seed + tr.num_seeds))
 
     checkpoint.write_config(run_dir, config)
@@ -154,7 +165,7 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False) -> int:
     if resume and mngr.latest_step() is not None:
         state, step = checkpoint.restore_state(run_dir, state, config)
         print(f"resumed from checkpoint at {step:,} env steps", flush=True)
-    compiled = chunk.lower(state).compile()
+    compiled = _COMPILED.get(config) or _COMPILED.setdefault(config, chunk.lower(state).compile())
     compile_s = time.perf_counter() - t0
     print(f"compiled in {compile_s:.1f} s (init + training step)", flush=True)
 

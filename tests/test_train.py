@@ -1,0 +1,111 @@
+"""The training CLI and checkpoints: bad input fails at once, runs resume exactly, policies load."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from conftest import smoke_config
+from mjx_quad import checkpoint, train
+
+# Tiny, quick-to-compile run: flat ground, the blind MLP policy, 4 iterations of 8 envs x 8 steps.
+TINY = ("--env", "flat", "--model", "proprio_only", "--preset", "smoke", "train.checkpoint_every=2")
+
+
+def _cli(args, tmp_path):
+    return subprocess.run([sys.executable, "-m", "mjx_quad.train", *args], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--env", "foo"], "error: unknown env 'foo'; valid: thin, rugged, sphere, flat, moving"),
+        (["--model", "lstm"], "error: unknown model 'lstm'; valid: ssd_mamba2, transformer, transformer_vision, "
+                              "mamba2_vision, proprio_only"),  # fmt: skip
+        (["--num-envs", "0"], "error: --num-envs=0 must be > 0"),
+        (["--num-envs", "6"], "error: ppo.minibatch_size=1024 must divide num_envs*unroll_length=48"),
+        (["ppo.learning_rat=1"], "error: unknown config field 'ppo.learning_rat'"),
+        (["env.depth.height=abc"], "error: config field 'env.depth.height': cannot use 'abc'"),
+        (["--preset", "huge"], "error: unknown preset 'huge'; valid: paper, smoke"),
+        (["--resume"], "error: --resume: run directory"),
+    ],
+)
+def test_bad_input_fails_with_one_clear_line_and_writes_nothing(args, message, tmp_path):
+    result = _cli(["--run-dir", "out", *args], tmp_path)
+    assert result.returncode == 2
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert lines and lines[-1].startswith(message), result.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_run_dir_of_another_run_is_refused(tmp_path):
+    run = tmp_path / "out"
+    checkpoint.write_config(run, smoke_config("thin"))
+    result = _cli(["--run-dir", "out", "--resume", *TINY], tmp_path)
+    assert result.returncode == 2 and "holds another run's config" in result.stderr
+    result = _cli(["--run-dir", "out", *TINY], tmp_path)
+    assert result.returncode == 2 and "is not empty" in result.stderr
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    run = tmp_path_factory.mktemp("runs") / "a"
+    assert train.main(["--run-dir", str(run), *TINY]) == 0
+    return run
+
+
+def _params(run):
+    return jax.tree.leaves(checkpoint.load_policy(run).params)
+
+
+def test_resume_after_a_crash_continues_exactly(finished_run, tmp_path):
+    mngr = checkpoint.manager(finished_run)
+    steps = mngr.all_steps()
+    assert len(steps) >= 2
+    # Simulate a crash just before the last checkpoint completed: drop it, leave a half-written one.
+    crashed = tmp_path / "b"
+    shutil.copytree(finished_run, crashed)
+    shutil.rmtree(crashed / "checkpoints" / str(steps[-1]))
+    (crashed / "checkpoints" / f"{steps[-1]}.orbax-checkpoint-tmp-1234").mkdir()
+    assert checkpoint.manager(crashed).latest_step() == steps[-2]
+    assert train.main(["--run-dir", str(crashed), "--resume"]) == 0
+    assert checkpoint.manager(crashed).latest_step() == steps[-1]
+    for a, b in zip(_params(finished_run), _params(crashed)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_load_policy_acts_and_rejects_bad_paths(finished_run, tmp_path):
+    policy = checkpoint.load_policy(finished_run)
+    d = policy.config.env.depth
+    obs = {"proprio": np.zeros((3, 93), np.float32), "depth": np.zeros((3, d.frames, d.height, d.width), np.float32)}
+    action = np.asarray(policy.act(obs))
+    assert action.shape == (3, 12) and np.all(np.abs(action) <= 1)
+    with pytest.raises(checkpoint.CheckpointError, match="does not exist"):
+        checkpoint.load_policy(tmp_path / "missing")
+    (tmp_path / "foreign" / "7").mkdir(parents=True)
+    (tmp_path / "foreign" / "7" / "weights.bin").write_bytes(b"\0" * 16)
+    with pytest.raises(checkpoint.CheckpointError):
+        checkpoint.load_policy(tmp_path / "foreign")
+    # A checkpoint directory whose files were damaged.
+    damaged = tmp_path / "damaged"
+    shutil.copytree(finished_run, damaged)
+    last = checkpoint.manager(damaged).latest_step()
+    for f in (damaged / "checkpoints" / str(last) / "meta").rglob("*"):
+        if f.is_file():
+            f.write_text("not json")
+    with pytest.raises(checkpoint.CheckpointError, match="unreadable|not an mjx_quad"):
+        checkpoint.load_policy(damaged)
+
+
+def test_metrics_and_config_are_written(finished_run):
+    lines = (finished_run / "metrics.jsonl").read_text().splitlines()
+    assert len(lines) == 4
+    assert checkpoint.read_config(finished_run).model.backbone == "proprio_only"
+    assert any(Path(finished_run / "tb").iterdir())
