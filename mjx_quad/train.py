@@ -43,6 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run-dir", default=None, help="output directory (default runs/<env>_<model>_s<seed>)")
     p.add_argument("--resume", action="store_true", help="continue from the run directory's latest checkpoint")
     p.add_argument("--overwrite", action="store_true", help="delete an existing run directory first")
+    p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
+                   help="stop cleanly (final checkpoint) after this much training wall-clock")  # fmt: skip
     p.add_argument("--preset", default="paper", help=f"base settings: {', '.join(PRESETS)} (default paper)")
     p.add_argument("overrides", nargs="*", metavar="section.field=value", help="config overrides")
     return p
@@ -111,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.overwrite and run_dir.exists():
         shutil.rmtree(run_dir)
-    return train(config, run_dir, resume=args.resume)
+    return train(config, run_dir, resume=args.resume, time_limit=args.time_limit)
 
 
 def argv_has_settings(args: argparse.Namespace) -> bool:
@@ -143,7 +145,7 @@ def _programs(config: RunConfig):
     return make_train_chunk(env, ac, config)
 
 
-def train(config: RunConfig, run_dir: Path, resume: bool = False) -> int:
+def train(config: RunConfig, run_dir: Path, resume: bool = False, time_limit: float | None = None) -> int:
     import jax
     from tensorboardX import SummaryWriter
 
@@ -205,6 +207,9 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False) -> int:
                 print(_progress(iteration, ppo.num_iterations, env_steps, sps, last, train_s, eta), flush=True)
             if iteration % tr.checkpoint_every < per_call or iteration >= ppo.num_iterations:
                 checkpoint.save(mngr, state, config)
+            if time_limit is not None and train_s >= time_limit:
+                print(f"time limit of {time_limit:.0f} s reached at iteration {iteration}", flush=True)
+                break
     finally:
         writer.close()
     if mngr.latest_step() is None or mngr.latest_step() < int(np.asarray(state.env_steps)[0]):
