@@ -186,7 +186,7 @@ def write_video(result: dict, path: str, size: int = 320) -> None:
                 renderer = mujoco.Renderer(m, size, size)
             cam = mujoco.MjvCamera()
             cam.type, cam.lookat[:], cam.distance, cam.azimuth, cam.elevation = (
-                mujoco.mjtCamera.mjCAMERA_FREE, qpos[t][:3], 2.5, 200.0, -25.0)  # fmt: skip
+                mujoco.mjtCamera.mjCAMERA_FREE, qpos[t][:3], 2.5, 0.0, -25.0)  # fmt: skip
             renderer.update_scene(d, camera=cam)
             rgb = renderer.render()
             frames.append(np.concatenate([rgb, _depth_panel(depth[t], size)], axis=1))
