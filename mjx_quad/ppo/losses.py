@@ -37,12 +37,13 @@ class Minibatch(NamedTuple):
 
 
 def ppo_loss(params, batch: Minibatch, policy_apply, value_apply, cfg: PPOConfig) -> tuple[jax.Array, dict]:
-    """-L_clip + value_cost * L_V - entropy_cost * H (the paper's J(theta, phi))."""
+    """-L_clip + value_cost * L_V - entropy_cost * H (the paper's J(theta, phi)).
+
+    `batch.advantage` is used as given: the train step normalises it per minibatch, with statistics
+    taken over every device's share of the minibatch."""
     mean, log_std = policy_apply(params, batch.obs)
     log_prob = gaussian_log_prob(batch.action, mean, log_std)
-    advantage = batch.advantage
-    if cfg.normalize_advantage:
-        advantage = (advantage - advantage.mean()) / (advantage.std() + 1e-8)
+    advantage = batch.advantage  # normalised by the caller (across devices) when configured
     ratio = jnp.exp(log_prob - batch.log_prob)
     clipped = jnp.clip(ratio, 1.0 - cfg.clip_epsilon, 1.0 + cfg.clip_epsilon)
     policy_loss = -jnp.mean(jnp.minimum(ratio * advantage, clipped * advantage))

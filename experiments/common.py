@@ -1,0 +1,136 @@
+"""Shared plumbing of the paper experiments: train a run (or reuse a finished one), evaluate it,
+write tables (CSV, Markdown, JSON) and learning-curve plots."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent
+RESULTS = ROOT / "results"
+sys.path.insert(0, str(ROOT.parent))
+
+# The paper's numbers (shared/reference/paper_tables.md): mean and std of Return, Collision Times,
+# Distance Moved (m), 10 runs each.
+PAPER = {
+    "thin": {
+        "proprio_only": ((56.34, 33.37), (571.16, 148.41), (3.29, 0.97)),
+        "transformer_vision": ((13.44, 35.07), None, (1.27, 0.88)),
+        "mamba2_vision": ((16.75, 38.22), None, (1.54, 1.04)),
+        "transformer": ((354.40, 352.59), (202.47, 131.72), (7.55, 5.74)),
+        "ssd_mamba2": ((537.67, 307.79), (193.70, 93.61), (10.50, 5.36)),
+    },
+    "rugged": {
+        "proprio_only": ((70.24, 41.11), (735.37, 120.63), (3.44, 1.26)),
+        "transformer_vision": ((52.29, 54.78), None, (2.34, 1.48)),
+        "mamba2_vision": ((12.07, 62.11), None, (1.68, 1.65)),
+        "transformer": ((432.32, 182.28), (560.47, 152.65), (9.22, 3.01)),
+        "ssd_mamba2": ((601.62, 289.57), (638.93, 118.38), (11.31, 4.94)),
+    },
+    "sphere": {
+        "proprio_only": ((85.48, 92.37), (482.37, 136.02), (5.50, 2.36)),
+        "transformer_vision": ((41.02, 36.82), None, (2.15, 0.91)),
+        "mamba2_vision": ((82.74, 45.02), None, (3.87, 0.84)),
+        "transformer": ((467.56, 230.68), (163.17, 77.44), (10.26, 4.54)),
+        "ssd_mamba2": ((608.47, 344.02), (158.77, 117.62), (12.24, 7.04)),
+    },
+}
+PAPER_FRAMES = {  # frames -> scene -> (return, collisions, distance)
+    4: {"thin": (537.67, 193.70, 10.50), "rugged": (601.62, 638.93, 11.31), "sphere": (608.47, 158.77, 12.24)},
+    8: {"thin": (492.41, 222.53, 9.77), "rugged": (595.79, 583.77, 11.02), "sphere": (605.49, 142.10, 11.62)},
+    16: {"thin": (466.72, 289.33, 8.09), "rugged": (391.48, 658.70, 7.69), "sphere": (609.38, 143.87, 11.64)},
+}
+BACKBONES = ("proprio_only", "transformer_vision", "mamba2_vision", "transformer", "ssd_mamba2")
+QUICK_BACKBONES = ("proprio_only", "ssd_mamba2")
+
+
+def parser(description: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=description)
+    p.add_argument("--quick", action="store_true", help="tiny CPU-sized runs (what the tests execute)")
+    p.add_argument("--out", default=None, help="results directory")
+    return p
+
+
+def quick_overrides(quick: bool) -> list[str]:
+    return ["train.log_every=1"] if not quick else []
+
+
+def train_run(run_dir: Path, scene: str, backbone: str, seeds: int, quick: bool, frames: int = 4,
+              total_steps: int | None = None, extra: tuple[str, ...] = ()) -> Path:  # fmt: skip
+    """Trains (or reuses, when its summary exists) one multi-seed run; returns its directory."""
+    from mjx_quad import train
+
+    if (run_dir / "summary.json").exists():
+        return run_dir
+    args = ["--env", scene, "--model", backbone, "--num-seeds", str(seeds), "--frames", str(frames),
+            "--run-dir", str(run_dir), "--overwrite"]  # fmt: skip
+    if quick:
+        args += ["--preset", "smoke"]
+    if total_steps:
+        args += ["--total-steps", str(total_steps)]
+    code = train.main(args + list(extra))
+    if code != 0:
+        raise RuntimeError(f"training {backbone} on {scene} failed with exit code {code}")
+    return run_dir
+
+
+def evaluate_run(run_dir: Path, scene: str, episodes: int) -> dict:
+    from mjx_quad.evaluate import evaluate
+
+    return evaluate(str(run_dir), scene, episodes=episodes)
+
+
+def learning_curves(run_dir: Path, key: str = "episode/return") -> tuple[np.ndarray, np.ndarray]:
+    """(iterations,) env steps and (iterations, seeds) values of `key`, NaN where no episode ended."""
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    steps = np.asarray([r["env_steps"] for r in rows], float)
+    values = np.asarray([r[key] for r in rows], float)
+    episodes = np.asarray([r["episodes"] for r in rows], float)
+    values = np.where(episodes > 0, values, np.nan)
+    return steps, values.reshape(len(rows), -1)
+
+
+def plot_curves(curves: dict[str, tuple[np.ndarray, np.ndarray]], path: Path, ylabel: str, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for name, (steps, values) in curves.items():
+        with np.errstate(all="ignore"):
+            mean, std = np.nanmean(values, axis=1), np.nanstd(values, axis=1)
+        ax.plot(steps, mean, label=name)
+        ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def fmt(ms: dict | tuple | None) -> str:
+    if ms is None:
+        return "--"
+    if isinstance(ms, tuple):
+        return f"{ms[0]:.2f} +/- {ms[1]:.2f}"
+    return "--" if ms["mean"] is None else f"{ms['mean']:.2f} +/- {ms['std']:.2f}"
+
+
+def write_table(out: Path, name: str, header: list[str], rows: list[list]) -> None:
+    """`name`.csv and `name`.md in `out`."""
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / f"{name}.csv", "w", newline="") as f:
+        csv.writer(f).writerows([header, *rows])
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    (out / f"{name}.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))

@@ -1,0 +1,39 @@
+"""Table "Model complexity and resource usage": parameters, size, FLOPs and training-step memory
+of every backbone beside the paper's, plus the token-count scaling sweep (SSD-Mamba2 vs attention).
+
+    python experiments/complexity_table.py
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from common import RESULTS, parser, write_table
+
+
+def main(argv=None) -> Path:
+    from mjx_quad import complexity
+
+    args = parser(__doc__).parse_args(argv)
+    out = Path(args.out or RESULTS / "complexity")
+    result = complexity.run(quick=args.quick)
+    rows = []
+    for r in result["models"]:
+        paper = r["paper"]
+        rows.append([r["backbone"], f"{r['actor_params']:,}", f"{r['reference_sizes']['actor_params']:,}",
+                     f"{paper['params']:,}", f"{r['size_mb']:.2f}", f"{r['mflops']:.2f}",
+                     f"{r['reference_sizes']['mflops']:.2f}", f"{paper['mflops']:.2f}", f"{r['train_step_mb']:.0f}",
+                     f"{paper['allocated_mb']:.0f}"])  # fmt: skip
+    write_table(out, "models", ["method", "params (ours, d=128)", "params (ours, reference sizes)", "paper params",
+                                "size MB", "MFLOPs", "MFLOPs (reference sizes)", "paper MFLOPs",
+                                "train-step MB (XLA, minibatch 1024)", "paper mem. allocated MB"], rows)  # fmt: skip
+    sweep = [[r["layer"], r["tokens"], r["batch"], "--" if r["forward_ms"] is None else f"{r['forward_ms']:.2f}",
+              "--" if r["train_ms"] is None else f"{r['train_ms']:.2f}", f"{r['train_mb']:.1f}"] for r in result["scaling"]]  # fmt: skip
+    write_table(out, "scaling", ["layer", "tokens", "batch", "forward ms", "fwd+bwd ms", "fwd+bwd MB"], sweep)
+    (out / "complexity.json").write_text(json.dumps(result, indent=2, default=str))
+    return out
+
+
+if __name__ == "__main__":
+    main()

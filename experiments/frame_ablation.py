@@ -1,0 +1,44 @@
+"""Table "Impact of input frame length": SSD-Mamba2 trained on `thin` with 4, 8 and 16 stacked
+depth frames, evaluated on `thin`, `rugged` and `sphere`.
+
+    python experiments/frame_ablation.py --seeds 10
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from common import PAPER_FRAMES, RESULTS, evaluate_run, parser, train_run, write_table
+
+
+def main(argv=None) -> Path:
+    p = parser(__doc__)
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--total-steps", type=int, default=None)
+    p.add_argument("--episodes", type=int, default=32)
+    args = p.parse_args(argv)
+    out = Path(args.out or RESULTS / "frame_ablation")
+    frames_list, scenes = ((4, 2), ("thin",)) if args.quick else ((4, 8, 16), ("thin", "rugged", "sphere"))
+    seeds, episodes = (2, 4) if args.quick else (args.seeds, args.episodes)
+    rows, results = [], {}
+    for frames in frames_list:
+        run = train_run(out / "runs" / f"frames{frames}", "thin", "ssd_mamba2", seeds, args.quick, frames=frames,
+                        total_steps=args.total_steps)  # fmt: skip
+        row = [frames]
+        for scene in scenes:
+            s = evaluate_run(run, scene, episodes)["summary"]
+            results.setdefault(str(frames), {})[scene] = s
+            paper = PAPER_FRAMES.get(frames, {}).get(scene)
+            ours = " / ".join("--" if s[k]["mean"] is None else f"{s[k]['mean']:.2f}"
+                              for k in ("return", "collision_times", "distance"))  # fmt: skip
+            row += [ours, " / ".join(f"{v:.2f}" for v in paper) if paper else "--"]
+        rows.append(row)
+    header = ["frames"] + [x for scene in scenes for x in (f"{scene}: return / coll / dist", f"paper {scene}")]
+    write_table(out, "frames", header, rows)
+    (out / "frames.json").write_text(json.dumps(results, indent=2))
+    return out
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,45 @@
+"""Figure "Learning-curve comparison of sample efficiency": return and distance against environment
+steps for every backbone of baselines.py, and the steps each needs to reach a fraction of the best
+final return.
+
+    python experiments/sample_efficiency.py [--runs experiments/results/baselines/runs]
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from common import RESULTS, learning_curves, parser, plot_curves, write_table
+
+
+def main(argv=None) -> Path:
+    p = parser(__doc__)
+    p.add_argument("--runs", default=None)
+    p.add_argument("--fraction", type=float, default=0.5, help="threshold as a fraction of the best final return")
+    args = p.parse_args(argv)
+    runs = Path(args.runs or RESULTS / "baselines" / "runs")
+    out = Path(args.out or RESULTS / "sample_efficiency")
+    out.mkdir(parents=True, exist_ok=True)
+    names = sorted(d.name for d in runs.iterdir() if (d / "metrics.jsonl").exists()) if runs.is_dir() else []
+    if not names:
+        raise SystemExit(f"error: no runs with metrics.jsonl in {runs}; run experiments/baselines.py first")
+    ret = {n: learning_curves(runs / n, "episode/return") for n in names}
+    dist = {n: learning_curves(runs / n, "episode/distance") for n in names}
+    plot_curves(ret, out / "return_vs_steps.png", "episode return", "sample efficiency: return (mean +/- std over seeds)")
+    plot_curves(dist, out / "distance_vs_steps.png", "distance moved (m)", "sample efficiency: distance")
+    with np.errstate(all="ignore"):
+        finals = {n: float(np.nanmean(v[-max(1, len(v) // 10):])) for n, (_, v) in ret.items()}
+        best = max(x for x in finals.values() if np.isfinite(x)) if any(np.isfinite(list(finals.values()))) else np.nan
+        rows = []
+        for n, (steps, v) in ret.items():
+            mean = np.nanmean(v, axis=1)
+            hit = np.flatnonzero(mean >= args.fraction * best) if np.isfinite(best) and best > 0 else []
+            rows.append([n, f"{finals[n]:.2f}", f"{int(steps[hit[0]]):,}" if len(hit) else "not reached"])
+    write_table(out, "steps_to_threshold", ["method", "final return", f"env steps to {args.fraction:.0%} of best"], rows)
+    return out
+
+
+if __name__ == "__main__":
+    main()
