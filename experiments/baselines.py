@@ -10,8 +10,19 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from common import BACKBONES, PAPER, QUICK_BACKBONES, RESULTS, evaluate_run, fmt, learning_curves, parser, \
-    plot_curves, train_run, write_table  # fmt: skip
+from common import (
+    BACKBONES,
+    PAPER,
+    QUICK_BACKBONES,
+    RESULTS,
+    evaluate_run,
+    fmt,
+    learning_curves,
+    parser,
+    plot_curves,  # fmt: skip
+    train_run,
+    write_table,
+)
 
 
 def main(argv=None) -> Path:

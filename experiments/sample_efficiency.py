@@ -10,7 +10,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-
 from common import RESULTS, learning_curves, parser, plot_curves, write_table
 
 

@@ -9,6 +9,7 @@ import platform
 import statistics
 import time
 from collections.abc import Callable
+
 import jax
 import jax.numpy as jnp
 import numpy as np

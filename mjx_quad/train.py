@@ -26,7 +26,6 @@ import numpy as np
 from mjx_quad.config import PRESETS, SCENES, RunConfig, apply_overrides, to_dict, with_scene
 from mjx_quad.models.config import BACKBONES
 
-
 _COMPILED: dict = {}  # RunConfig -> compiled training chunk (one process, several runs: tests)
 
 

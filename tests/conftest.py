@@ -17,12 +17,12 @@ BATCH = 8
 TEST_OVERRIDES = ("env.termination.episode_length=200",)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def smoke_config(scene: str, *overrides: str) -> RunConfig:
     return apply_overrides(PRESETS["smoke"](with_scene(RunConfig(), scene)), list(overrides)).validate()
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def env_and_fns(scene: str, *overrides: str):
     """(env, jitted vmapped reset, jitted vmapped step) for the smoke-sized `scene`."""
     from mjx_quad.envs import make_env

@@ -14,8 +14,8 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
-
 from conftest import BATCH, env_and_fns
+
 from mjx_quad.envs import depth as depth_lib
 
 # Exact caster settings (no culling shortfall, enough heightfield steps) at a small resolution.
@@ -24,7 +24,7 @@ OVERRIDES = ("env.depth.height=24", "env.depth.width=24", "env.depth.max_boxes=2
 ROBOT_GROUP = 5
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _env(scene):
     env, reset, _ = env_and_fns(scene, *OVERRIDES)
     return env, reset, jax.jit(jax.vmap(env.render_depth))
@@ -84,7 +84,7 @@ def test_render_depth_matches_mj_ray(scene):
     far = env.config.depth.far
     checked_hits = 0
     for i in range(4):
-        state = jax.tree.map(lambda x: x[i], states)
+        state = jax.tree.map(lambda x, i=i: x[i], states)
         ref, hit, geom = _reference(env, state)
         edge = _edges(geom)
         ours_hit = ours[i] < far - 1e-4

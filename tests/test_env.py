@@ -6,8 +6,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from conftest import BATCH, env_and_fns
+
 from mjx_quad.envs import make_env, robot
 from mjx_quad.envs.randomize import nominal_params
 

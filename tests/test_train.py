@@ -10,8 +10,8 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
-
 from conftest import smoke_config
+
 from mjx_quad import checkpoint, train
 
 # Tiny, quick-to-compile run: flat ground, the blind MLP policy, 4 iterations of 8 envs x 8 steps.
