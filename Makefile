@@ -21,7 +21,7 @@ install: $(STAMP)
 
 # Unit tests, then the CPU end-to-end smoke run (train -> orbax checkpoint -> reload -> evaluate).
 test: $(STAMP)
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q -n 2 --dist loadfile tests
 	$(MAKE) smoke-test
 
 smoke-test: $(STAMP)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import sys
 from pathlib import Path
@@ -45,10 +46,8 @@ def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, s
              eval_seed: int = 1234, record: bool = False) -> dict:  # fmt: skip
     """Runs the evaluation; returns {"per_seed": [...], "summary": {...}, "trajectory": ... if record}."""
     import jax
-    import jax.numpy as jnp
 
     from mjx_quad.checkpoint import load_policy
-    from mjx_quad.envs import make_env
 
     first = load_policy(checkpoint, 0, deterministic)
     train_cfg = first.config
@@ -63,54 +62,17 @@ def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, s
     steps = max_steps or env_cfg.termination.episode_length
     if steps > env_cfg.termination.episode_length:
         raise ValueError(f"--max-steps={steps} exceeds the episode length {env_cfg.termination.episode_length}")
-    env = make_env(env_name, env_cfg)
     num_seeds = seeds or train_cfg.train.num_seeds
     if num_seeds > train_cfg.train.num_seeds:
         raise ValueError(f"--seeds={num_seeds}: the checkpoint holds {train_cfg.train.num_seeds} seed(s)")
 
+    env, run = _eval_program(train_cfg, env_cfg, episodes, steps, deterministic)
     per_seed, trajectory = [], None
     for s in range(num_seeds):
         policy = first if s == 0 else load_policy(checkpoint, s, deterministic)
-        ac, params = policy.actor_critic, policy.params
-        norm = policy.normalizer
-        clip = train_cfg.ppo.obs_clip if train_cfg.ppo.normalize_observations else None
-
-        def act(obs, key, ac=ac, params=params, norm=norm, clip=clip):
-            proprio = (obs["proprio"] - norm["mean"]) / norm["std"]
-            proprio = jnp.clip(proprio, -clip, clip) if clip is not None else proprio
-            mean, log_std = ac.policy_apply(params, {"proprio": proprio, "depth": obs["depth"]})
-            if not deterministic:
-                mean = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
-            return jnp.clip(mean, -1.0, 1.0)
-
-        @jax.jit
-        def run(rng):
-            k_reset, k_act = jax.random.split(rng)
-            states = jax.vmap(env.reset)(jax.random.split(k_reset, episodes))
-
-            def body(carry, key):
-                states, finished, totals = carry
-                nxt = jax.vmap(env.step)(states, act(states.obs, key))
-                first_end = (nxt.done > 0) & ~finished
-                totals = {k: jnp.where(first_end, nxt.metrics[k], v) for k, v in totals.items()}
-                # Episodes still running at the cap: their totals so far.
-                live = {"return": nxt.info.episode.reward, "distance": nxt.data.qpos[:, 0] - nxt.info.episode.start_x,
-                        "collisions": nxt.info.episode.collisions, "spheres": nxt.info.episode.spheres,
-                        "fell": jnp.zeros(episodes), "length": nxt.info.episode.length.astype(jnp.float32)}  # fmt: skip
-                finished = finished | first_end
-                frame = (nxt.data.qpos[0], nxt.info.layout.box_center[0], nxt.info.layout.goal_active[0],
-                         nxt.obs["depth"][0], finished[0])  # fmt: skip
-                return (nxt, finished, totals), (live, frame)
-
-            zeros = {k: jnp.zeros(episodes) for k in ("return", "distance", "collisions", "spheres", "fell", "length")}
-            (_, finished, totals), (live, frames) = jax.lax.scan(
-                body, (states, jnp.zeros(episodes, bool), zeros), jax.random.split(k_act, steps)
-            )
-            last = jax.tree.map(lambda x: x[-1], live)
-            totals = {k: jnp.where(finished, v, last[k]) for k, v in totals.items()}
-            return totals, jax.tree.map(lambda x: x[0], states), frames
-
-        totals, state0, frames = jax.device_get(run(jax.random.PRNGKey(eval_seed + s)))
+        totals, state0, frames = jax.device_get(
+            run(policy.params, policy.normalizer, jax.random.PRNGKey(eval_seed + s))
+        )
         per_seed.append(_summarise(totals, env))
         if record and s == 0:
             trajectory = {"state0": state0, "frames": frames}
@@ -123,6 +85,58 @@ def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, s
         out["trajectory"] = trajectory
         out["env_object"] = env
     return out
+
+
+@functools.lru_cache(maxsize=8)
+def _eval_program(train_cfg, env_cfg, episodes: int, steps: int, deterministic: bool):
+    """(env, jitted `run(params, normalizer, rng) -> (totals, first state, frames of env 0)`); cached per
+    configuration so several seeds or checkpoints of one setting compile once."""
+    import jax
+    import jax.numpy as jnp
+
+    from mjx_quad.envs import make_env
+    from mjx_quad.models.policies import make_policy
+
+    env = make_env(env_cfg.scene_name, env_cfg)
+    ac = make_policy(train_cfg.model, env.observation_shapes["proprio"][0], env.observation_shapes["depth"], env.action_size)
+    clip = train_cfg.ppo.obs_clip if train_cfg.ppo.normalize_observations else None
+
+    def act(params, norm, obs, key):
+        proprio = (obs["proprio"] - norm["mean"]) / norm["std"]
+        proprio = jnp.clip(proprio, -clip, clip) if clip is not None else proprio
+        mean, log_std = ac.policy_apply(params, {"proprio": proprio, "depth": obs["depth"]})
+        if not deterministic:
+            mean = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
+        return jnp.clip(mean, -1.0, 1.0)
+
+    @jax.jit
+    def run(params, norm, rng):
+        k_reset, k_act = jax.random.split(rng)
+        states = jax.vmap(env.reset)(jax.random.split(k_reset, episodes))
+
+        def body(carry, key):
+            states, finished, totals = carry
+            nxt = jax.vmap(env.step)(states, act(params, norm, states.obs, key))
+            first_end = (nxt.done > 0) & ~finished
+            totals = {k: jnp.where(first_end, nxt.metrics[k], v) for k, v in totals.items()}
+            # Episodes still running at the cap: their totals so far.
+            live = {"return": nxt.info.episode.reward, "distance": nxt.data.qpos[:, 0] - nxt.info.episode.start_x,
+                    "collisions": nxt.info.episode.collisions, "spheres": nxt.info.episode.spheres,
+                    "fell": jnp.zeros(episodes), "length": nxt.info.episode.length.astype(jnp.float32)}  # fmt: skip
+            finished = finished | first_end
+            frame = (nxt.data.qpos[0], nxt.info.layout.box_center[0], nxt.info.layout.goal_active[0],
+                     nxt.obs["depth"][0], finished[0])  # fmt: skip
+            return (nxt, finished, totals), (live, frame)
+
+        zeros = {k: jnp.zeros(episodes) for k in ("return", "distance", "collisions", "spheres", "fell", "length")}
+        (_, finished, totals), (live, frames) = jax.lax.scan(
+            body, (states, jnp.zeros(episodes, bool), zeros), jax.random.split(k_act, steps)
+        )
+        last = jax.tree.map(lambda x: x[-1], live)
+        totals = {k: jnp.where(finished, v, last[k]) for k, v in totals.items()}
+        return totals, jax.tree.map(lambda x: x[0], states), frames
+
+    return env, run
 
 
 def _mean_std(values) -> dict:
