@@ -133,12 +133,16 @@ def restore_state(run_dir: Path, live_state, config: RunConfig):
 
 
 class LoadedPolicy(NamedTuple):
-    act: Any  # jitted (obs batch) -> (B, 12) actions in [-1, 1]: the Gaussian mean, or a sample if stochastic
+    # jitted (obs batch) -> (B, 12) actions in [-1, 1]: the Gaussian mean, or a sample if stochastic.
+    # Temporal (recurrent) policies: act(obs, carry, start) -> (actions, carry), with
+    # carry = initial_carry(B) at the start and start (B,) True on an episode's first step.
+    act: Any
     config: RunConfig
     step: int
     params: Any  # the selected seed's parameters
     normalizer: dict  # {"mean": (93,), "std": (93,)}
     actor_critic: Any
+    initial_carry: Any = None  # temporal policies: batch -> recurrent state; None otherwise
 
 
 def load_policy(path: str | Path, seed_index: int = 0, deterministic: bool = True) -> LoadedPolicy:
@@ -180,14 +184,24 @@ def load_policy(path: str | Path, seed_index: int = 0, deterministic: bool = Tru
             proprio = jnp.clip(proprio, -clip, clip)
         return {"proprio": proprio, "depth": obs["depth"]}
 
-    if deterministic:
+    def finish(mean, log_std, rng):
+        if rng is not None:
+            mean = mean + jnp.exp(log_std) * jax.random.normal(rng, mean.shape)
+        return jnp.clip(mean, -1.0, 1.0)
 
-        def act(obs):
-            return jnp.clip(ac.policy_apply(params, normalize(obs))[0], -1.0, 1.0)
+    if ac.initial_carry is not None:
+
+        def act(obs, carry, start, rng=None):
+            seq = jax.tree.map(lambda x: x[:, None], normalize(obs))
+            mean, log_std, carry = ac.policy_sequence(params, seq, carry, jnp.asarray(start)[:, None])
+            return finish(mean[:, 0], log_std, None if deterministic else rng), carry
+
+        initial = lambda batch: ac.initial_carry(batch)["policy"]  # noqa: E731
     else:
 
-        def act(obs, rng):
+        def act(obs, rng=None):
             mean, log_std = ac.policy_apply(params, normalize(obs))
-            return jnp.clip(mean + jnp.exp(log_std) * jax.random.normal(rng, mean.shape), -1.0, 1.0)
+            return finish(mean, log_std, None if deterministic else rng)
 
-    return LoadedPolicy(jax.jit(act), config, step, params, normalizer, ac)
+        initial = None
+    return LoadedPolicy(jax.jit(act), config, step, params, normalizer, ac, initial)

@@ -101,13 +101,21 @@ def _eval_program(train_cfg, env_cfg, episodes: int, steps: int, deterministic: 
     ac = make_policy(train_cfg.model, env.observation_shapes["proprio"][0], env.observation_shapes["depth"], env.action_size)
     clip = train_cfg.ppo.obs_clip if train_cfg.ppo.normalize_observations else None
 
-    def act(params, norm, obs, key):
+    temporal = ac.initial_carry is not None
+
+    def act(params, norm, obs, key, carry, start):
         proprio = (obs["proprio"] - norm["mean"]) / norm["std"]
         proprio = jnp.clip(proprio, -clip, clip) if clip is not None else proprio
-        mean, log_std = ac.policy_apply(params, {"proprio": proprio, "depth": obs["depth"]})
+        nobs = {"proprio": proprio, "depth": obs["depth"]}
+        if temporal:  # recurrent: hand the SSM state on, reset where an episode starts
+            seq = jax.tree.map(lambda x: x[:, None], nobs)
+            mean, log_std, carry = ac.policy_sequence(params, seq, carry, start[:, None])
+            mean = mean[:, 0]
+        else:
+            mean, log_std = ac.policy_apply(params, nobs)
         if not deterministic:
             mean = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
-        return jnp.clip(mean, -1.0, 1.0)
+        return jnp.clip(mean, -1.0, 1.0), carry
 
     @jax.jit
     def run(params, norm, rng):
@@ -115,8 +123,9 @@ def _eval_program(train_cfg, env_cfg, episodes: int, steps: int, deterministic: 
         states = jax.vmap(env.reset)(jax.random.split(k_reset, episodes))
 
         def body(carry, key):
-            states, finished, totals = carry
-            nxt = jax.vmap(env.step)(states, act(params, norm, states.obs, key))
+            states, finished, totals, policy_carry, start = carry
+            action, policy_carry = act(params, norm, states.obs, key, policy_carry, start)
+            nxt = jax.vmap(env.step)(states, action)
             first_end = (nxt.done > 0) & ~finished
             totals = {k: jnp.where(first_end, nxt.metrics[k], v) for k, v in totals.items()}
             # Episodes still running at the cap: their totals so far.
@@ -126,12 +135,12 @@ def _eval_program(train_cfg, env_cfg, episodes: int, steps: int, deterministic: 
             finished = finished | first_end
             frame = (nxt.data.qpos[0], nxt.info.layout.box_center[0], nxt.info.layout.goal_active[0],
                      nxt.obs["depth"][0], finished[0])  # fmt: skip
-            return (nxt, finished, totals), (live, frame)
+            return (nxt, finished, totals, policy_carry, nxt.done > 0), (live, frame)
 
         zeros = {k: jnp.zeros(episodes) for k in ("return", "distance", "collisions", "spheres", "fell", "length")}
-        (_, finished, totals), (live, frames) = jax.lax.scan(
-            body, (states, jnp.zeros(episodes, bool), zeros), jax.random.split(k_act, steps)
-        )
+        policy_carry = ac.initial_carry(episodes)["policy"] if temporal else None
+        init = (states, jnp.zeros(episodes, bool), zeros, policy_carry, jnp.ones(episodes, bool))
+        (_, finished, totals, _, _), (live, frames) = jax.lax.scan(body, init, jax.random.split(k_act, steps))
         last = jax.tree.map(lambda x: x[-1], live)
         totals = {k: jnp.where(finished, v, last[k]) for k, v in totals.items()}
         return totals, jax.tree.map(lambda x: x[0], states), frames

@@ -119,3 +119,24 @@ def test_bad_scan_impl_and_shapes_raise():
         Mamba2(d_model=D_MODEL, head_dim=7).init(jax.random.key(0), u)
     with pytest.raises(ValueError, match=r"must be \(batch, L, d_model=32\)"):
         Mamba2(**LAYER).init(jax.random.key(0), jnp.zeros((4, D_MODEL)))
+
+
+def test_continue_sequence_with_cache_and_resets_matches_token_by_token_steps():
+    """The temporal form (a sequence continuing from a cache, with sequence starts inside it) equals
+    the streaming step path run token by token with the cache zeroed at every start."""
+    layer = Mamba2(d_model=16, d_state=4, expand=2, head_dim=8, d_conv=4, chunk_size=4)
+    rng = np.random.default_rng(5)
+    params = layer.init(jax.random.PRNGKey(0), jnp.zeros((2, 5, 16)))
+    u = jnp.asarray(rng.normal(size=(3, 11, 16)), jnp.float32)
+    reset = jnp.asarray(rng.random((3, 11)) < 0.2).at[1, 0].set(True).at[2, 6].set(True)
+    zero = layer.apply(params, 3, method=Mamba2.initial_cache)
+    cache0 = jax.tree.map(lambda z: jnp.asarray(rng.normal(size=z.shape), jnp.float32), zero)
+    out, final = layer.apply(params, u, cache0, reset, method=Mamba2.continue_sequence)
+    cache, steps = cache0, []
+    for t in range(u.shape[1]):
+        cache = jax.tree.map(lambda c, z, t=t: jnp.where(reset[:, t].reshape((-1,) + (1,) * (c.ndim - 1)), z, c), cache, zero)
+        y, cache = layer.apply(params, u[:, t], cache, method=Mamba2.step)
+        steps.append(y)
+    np.testing.assert_allclose(np.asarray(out), np.stack(steps, 1), atol=1e-4, rtol=1e-4)
+    for a, b in zip(jax.tree.leaves(final), jax.tree.leaves(cache)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-4, rtol=1e-4)

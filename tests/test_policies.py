@@ -152,8 +152,8 @@ def test_bad_inputs_raise_clear_errors():
         make_policy(ModelConfig(), 10, (4, 16, 16), 3)  # the Nature CNN's 8x8 s4 + 4x4 s2 + 3x3 leaves 0
     # proprio_only never builds the CNN, so any depth shape is accepted.
     make_policy(ModelConfig(backbone="proprio_only"), 10, (4, 16, 16), 3)
-    with pytest.raises(ValueError, match="temporal=True"):
-        make_policy(ModelConfig(temporal=True), 93, (4, 64, 64), 12)
+    with pytest.raises(ValueError, match="temporal=True carries SSM state across control steps for ssd_mamba2 only"):
+        make_policy(ModelConfig(backbone="transformer", temporal=True), 93, (4, 64, 64), 12)
     with pytest.raises(ValueError, match="unknown scan_impl"):
         ModelConfig(scan_impl="cuda").validate()
     with pytest.raises(ValueError, match="head_dim 48 must divide"):
@@ -161,3 +161,37 @@ def test_bad_inputs_raise_clear_errors():
     _, ac, params, _ = build("ssd_mamba2", "smoke")
     with pytest.raises(ValueError, match=r"obs\['depth'\] must be \(batch, 4, 16, 16\)"):
         ac.policy_apply(params, random_obs(jax.random.key(0), 2, 10, (4, 32, 32)))
+
+
+def test_temporal_sequence_equals_step_by_step_rollout():
+    """Temporal ssd_mamba2: one pass over T control steps (training form) equals T single-step calls
+    that hand the carry on (rollout form), with the carry reset at an episode start."""
+    cfg = ModelConfig(temporal=True, token_width=32, proprio_hidden=(32,), head_hidden=(32,),
+                      cnn_layers=((8, 4, 2), (8, 3, 2)), head_dim=16, chunk_size=8)
+    ac = make_policy(cfg, 93, (2, 16, 16), 12)
+    params = ac.init(jax.random.PRNGKey(0))
+    b, t = 3, 5
+    rng = np.random.default_rng(1)
+    obs = {"proprio": jnp.asarray(rng.normal(size=(b, t, 93)), jnp.float32),
+           "depth": jnp.asarray(rng.normal(size=(b, t, 2, 16, 16)), jnp.float32)}
+    start = jnp.zeros((b, t), bool).at[:, 0].set(True).at[1, 3].set(True)
+    carry = ac.initial_carry(b)
+    mean_seq, log_std, carry_seq = ac.policy_sequence(params, obs, carry["policy"], start)
+    value_seq, _ = ac.value_sequence(params, obs, carry["value"], start)
+    c_pol, c_val, means, values = carry["policy"], carry["value"], [], []
+    for i in range(t):
+        step = jax.tree.map(lambda x, i=i: x[:, i : i + 1], obs)
+        m, _, c_pol = ac.policy_sequence(params, step, c_pol, start[:, i : i + 1])
+        v, c_val = ac.value_sequence(params, step, c_val, start[:, i : i + 1])
+        means.append(m[:, 0])
+        values.append(v[:, 0])
+    np.testing.assert_allclose(np.asarray(mean_seq), np.stack(means, 1), atol=2e-5)
+    np.testing.assert_allclose(np.asarray(value_seq), np.stack(values, 1), atol=2e-4, rtol=1e-4)
+    for x, y in zip(jax.tree.leaves(carry_seq), jax.tree.leaves(c_pol)):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=1e-4, rtol=1e-4)
+    # The carry matters: the same last observation after different histories gives different actions...
+    other = jax.tree.map(lambda x: x.at[:, :2].multiply(-1.0), obs)
+    mean_other, _, _ = ac.policy_sequence(params, other, carry["policy"], start)
+    assert np.abs(np.asarray(mean_other[0, -1] - mean_seq[0, -1])).max() > 1e-7
+    # ... unless an episode start cut the history off (env 1 restarted at step 3).
+    np.testing.assert_allclose(np.asarray(mean_other[1, -1]), np.asarray(mean_seq[1, -1]), atol=2e-5)

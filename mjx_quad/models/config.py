@@ -40,6 +40,10 @@ class ModelConfig:
     # Gaussian policy: state-independent log std, and a small final layer so initial actions ~ 0.
     init_log_std: float = math.log(0.125)
     policy_init_scale: float = 0.01
+    # Temporal mode (beyond the paper): the SSM and conv states flow across control steps, so the
+    # policy is recurrent over an episode; reset at episode starts. Rollouts advance one control step
+    # (1 + N tokens) at a time from the carried state; training runs the chunked form over each
+    # environment's whole unroll from the state stored at its start.
     temporal: bool = False
 
     def validate(self) -> ModelConfig:
@@ -91,8 +95,8 @@ class ModelConfig:
             raise ValueError(f"init_log_std must be finite; got {self.init_log_std!r}")
         if not self.policy_init_scale > 0:
             raise ValueError(f"policy_init_scale must be > 0; got {self.policy_init_scale!r}")
-        if self.temporal:
+        if self.temporal and self.backbone != "ssd_mamba2":
             raise ValueError(
-                "temporal=True (fusion across time steps) is not implemented; use temporal=False"
+                f"temporal=True carries SSM state across control steps for ssd_mamba2 only; backbone is {self.backbone!r}"
             )
         return self

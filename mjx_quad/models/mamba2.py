@@ -90,20 +90,46 @@ def _gated_output(p: Mamba2Params, y: jax.Array, x: jax.Array, z: jax.Array) -> 
 # instead of dispatching dozens of small ops; under an outer jit they are inlined.
 @functools.partial(jax.jit, static_argnames=("head_dim", "d_state", "scan_impl", "chunk_size"))
 def mamba2_forward(
-    p: Mamba2Params, u: jax.Array, head_dim: int, d_state: int, scan_impl: str, chunk_size: int
-) -> tuple[jax.Array, dict[str, jax.Array]]:
+    p: Mamba2Params, u: jax.Array, head_dim: int, d_state: int, scan_impl: str, chunk_size: int,
+    cache: Mamba2Cache | None = None, reset: jax.Array | None = None,
+) -> tuple[jax.Array, dict[str, jax.Array], Mamba2Cache]:  # fmt: skip
     """u (batch, L, d_model) -> (out (batch, L, d_model), {dt (batch, L, H), B, C (batch, L, N),
-    gate (batch, L, d_inner)})."""
+    gate (batch, L, d_inner)}, final cache).
+
+    cache: state left by the previous tokens (None = zeros, a fresh sequence). reset (batch, L)
+    bool: a new sequence starts at that token; neither the conv nor the SSD state carries across it.
+    """
     z, xbc, dt_raw = _project(p, u, d_state)
-    # Causal depthwise conv: token t sees inputs t - d_conv + 1 .. t, zeros before the start.
     d_conv, L = p.conv_weight.shape[0], u.shape[1]
-    padded = jnp.pad(xbc, ((0, 0), (d_conv - 1, 0), (0, 0)))
-    xbc = sum(padded[:, k : k + L] * p.conv_weight[k] for k in range(d_conv)) + p.conv_bias
-    x, dt, B, C = _selective_inputs(p, xbc, dt_raw, head_dim, d_state)
+    batch, conv_dim = xbc.shape[0], xbc.shape[-1]
+    history = cache.conv_state if cache is not None else jnp.zeros((batch, d_conv - 1, conv_dim), xbc.dtype)
+    padded = jnp.concatenate([history, xbc], axis=1)  # (batch, d_conv - 1 + L, conv_dim)
+    if reset is None:
+        # Causal depthwise conv: token t sees inputs t - d_conv + 1 .. t (the cache before the start).
+        conv = sum(padded[:, k : k + L] * p.conv_weight[k] for k in range(d_conv))
+    else:
+        # Segment ids: a token only sees inputs of its own sequence (history belongs to segment 0).
+        segment = jnp.concatenate([jnp.zeros((batch, d_conv - 1), jnp.int32), jnp.cumsum(reset, axis=1, dtype=jnp.int32)], 1)
+        conv = sum(
+            padded[:, k : k + L] * p.conv_weight[k] * (segment[:, k : k + L] == segment[:, d_conv - 1 :])[..., None]
+            for k in range(d_conv)
+        )
+    x, dt, B, C = _selective_inputs(p, conv + p.conv_bias, dt_raw, head_dim, d_state)
     ssd = functools.partial(ssd_chunked, chunk_size=chunk_size) if scan_impl == "chunked" else ssd_scan
-    y, _ = jax.vmap(ssd, in_axes=(0, 0, None, 0, 0))(x, dt, -jnp.exp(p.A_log), B, C)
+    A = -jnp.exp(p.A_log)
+
+    def one_sequence(x, dt, B, C, initial_state, reset):
+        return ssd(x, dt, A, B, C, initial_state=initial_state, reset=reset)
+
+    initial = cache.ssm_state if cache is not None else None
+    y, final_state = jax.vmap(one_sequence)(x, dt, B, C, initial, reset)
     out, gate = _gated_output(p, y, x, z)
-    return out, {"dt": dt, "B": B, "C": C, "gate": gate}
+    # The conv window after the last token; a reset inside its span means older inputs are dead.
+    tail = padded[:, -(d_conv - 1) :] if d_conv > 1 else padded[:, :0]
+    if reset is not None and d_conv > 1:
+        seg_tail = segment[:, -(d_conv - 1) :]
+        tail = tail * (seg_tail == segment[:, -1:])[..., None]
+    return out, {"dt": dt, "B": B, "C": C, "gate": gate}, Mamba2Cache(conv_state=tail, ssm_state=final_state)
 
 
 @functools.partial(jax.jit, static_argnames=("head_dim", "d_state"))
@@ -181,12 +207,25 @@ class Mamba2(nn.Module):
         """u (batch, L, d_model) -> (batch, L, d_model)."""
         if u.ndim != 3 or u.shape[-1] != self.d_model:
             raise ValueError(f"Mamba2 input must be (batch, L, d_model={self.d_model}); got {u.shape}")
-        out, intermediates = mamba2_forward(
+        out, intermediates, _ = mamba2_forward(
             self.weights, u.astype(jnp.float32), self.head_dim, self.d_state, self.scan_impl, self.chunk_size
         )
         for name, value in intermediates.items():
             self.sow("intermediates", name, value)
         return out
+
+    def continue_sequence(
+        self, u: jax.Array, cache: Mamba2Cache, reset: jax.Array | None = None
+    ) -> tuple[jax.Array, Mamba2Cache]:
+        """Tokens u (batch, L, d_model) continuing from `cache`, with optional per-token resets
+        (batch, L) -> (output (batch, L, d_model), cache after the last token)."""
+        out, intermediates, cache = mamba2_forward(
+            self.weights, u.astype(jnp.float32), self.head_dim, self.d_state, self.scan_impl, self.chunk_size,
+            cache, reset,
+        )  # fmt: skip
+        for name, value in intermediates.items():
+            self.sow("intermediates", name, value)
+        return out, cache
 
     def initial_cache(self, batch_size: int) -> Mamba2Cache:
         """Zero cache, equivalent to the zero padding before the first token of __call__."""

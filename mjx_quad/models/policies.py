@@ -21,7 +21,7 @@ import jax.numpy as jnp
 
 from mjx_quad.models.config import BACKBONES, ModelConfig
 from mjx_quad.models.encoders import DepthPatchifier, Head, ProprioEncoder, cnn_token_grid
-from mjx_quad.models.mamba2 import Mamba2
+from mjx_quad.models.mamba2 import Mamba2, Mamba2Cache
 from mjx_quad.models.transformer import LAYER_NORM_EPS, TransformerLayer
 
 __all__ = ["BACKBONES", "ActorCritic", "make_policy", "uses_depth", "uses_proprio"]
@@ -42,14 +42,15 @@ def uses_depth(backbone: str) -> bool:
 
 
 class Mamba2FusionLayer(nn.Module):
-    """H = LN(Mamba2(H) + H). tokens (B, L, d) -> (B, L, d)."""
+    """H = LN(Mamba2(H) + H). tokens (B, L, d) -> (B, L, d); with a cache (temporal mode) the
+    tokens continue the sequence the cache ended, and the new cache is returned too."""
 
     config: ModelConfig
 
     @nn.compact
-    def __call__(self, tokens: jax.Array) -> jax.Array:
+    def __call__(self, tokens: jax.Array, cache: Mamba2Cache | None = None, reset: jax.Array | None = None):
         c = self.config
-        mixed = Mamba2(
+        mixer = Mamba2(
             d_model=tokens.shape[-1],
             d_state=c.d_state,
             expand=c.expand,
@@ -58,8 +59,12 @@ class Mamba2FusionLayer(nn.Module):
             chunk_size=c.chunk_size,
             scan_impl=c.scan_impl,
             name="mixer",
-        )(tokens)
-        return nn.LayerNorm(epsilon=LAYER_NORM_EPS, name="norm")(mixed + tokens)
+        )
+        norm = nn.LayerNorm(epsilon=LAYER_NORM_EPS, name="norm")
+        if cache is None:
+            return norm(mixer(tokens) + tokens)
+        mixed, cache = mixer.continue_sequence(tokens, cache, reset)
+        return norm(mixed + tokens), cache
 
 
 class BackboneNetwork(nn.Module):
@@ -70,8 +75,14 @@ class BackboneNetwork(nn.Module):
     final_scale: float
 
     @nn.compact
-    def __call__(self, obs: Obs) -> jax.Array:
+    def __call__(self, obs: Obs, carry: tuple | None = None, start: jax.Array | None = None):
+        """obs leaves (B, ...) -> (B, output_size). Temporal mode (carry given): obs leaves
+        (B, T, ...) are T consecutive control steps, start (B, T) marks episode starts, and the SSM
+        and conv states flow from each step's last token into the next step's first; returns
+        ((B, T, output_size), carry after the last step)."""
         c = self.config
+        if carry is not None:
+            return self._temporal(obs, carry, start)
         if c.backbone == "proprio_only":
             features = ProprioEncoder(c.proprio_hidden, None, name="proprio")(obs["proprio"])
         else:
@@ -92,6 +103,25 @@ class BackboneNetwork(nn.Module):
                 features = tokens.mean(axis=1)  # (B, d)
         return Head(c.head_hidden, self.output_size, self.final_scale, name="head")(features)
 
+    def _temporal(self, obs: Obs, carry: tuple, start: jax.Array):
+        c = self.config
+        b, t = obs["proprio"].shape[:2]
+        flat = {k: v.reshape((b * t,) + v.shape[2:]) for k, v in obs.items()}
+        tokens = DepthPatchifier(c.cnn_layers, c.token_width, name="depth")(flat["depth"])
+        proprio_token = ProprioEncoder(c.proprio_hidden, c.token_width, name="proprio")(flat["proprio"])
+        tokens = jnp.concatenate([proprio_token[:, None], tokens], axis=1)  # (B T, 1 + N, d)
+        n = tokens.shape[1]
+        tokens = tokens.reshape(b, t * n, -1)  # one sequence per environment across its T steps
+        reset = jnp.zeros((b, t, n), bool).at[:, :, 0].set(start).reshape(b, t * n)
+        new_carry = []
+        for index in range(c.num_layers):
+            tokens, layer_cache = Mamba2FusionLayer(c, name=f"fusion_{index}")(tokens, carry[index], reset)
+            new_carry.append(layer_cache)
+        tokens = tokens.reshape(b * t, n, -1)
+        features = jnp.concatenate([tokens[:, 0], tokens[:, 1:].mean(axis=1)], axis=-1)
+        out = Head(c.head_hidden, self.output_size, self.final_scale, name="head")(features)
+        return out.reshape(b, t, -1), tuple(new_carry)
+
 
 class GaussianPolicy(nn.Module):
     """obs -> (mean (B, action_size), log_std (action_size,)), log_std state-independent."""
@@ -100,14 +130,17 @@ class GaussianPolicy(nn.Module):
     action_size: int
 
     @nn.compact
-    def __call__(self, obs: Obs) -> tuple[jax.Array, jax.Array]:
-        mean = BackboneNetwork(self.config, self.action_size, self.config.policy_init_scale, name="network")(
-            obs
+    def __call__(self, obs: Obs, carry: tuple | None = None, start: jax.Array | None = None):
+        out = BackboneNetwork(self.config, self.action_size, self.config.policy_init_scale, name="network")(
+            obs, carry, start
         )
         log_std = self.param(
             "log_std", nn.initializers.constant(self.config.init_log_std), (self.action_size,), jnp.float32
         )
-        return mean, log_std
+        if carry is None:
+            return out, log_std
+        mean, carry = out
+        return mean, log_std, carry
 
 
 class ValueNetwork(nn.Module):
@@ -116,8 +149,12 @@ class ValueNetwork(nn.Module):
     config: ModelConfig
 
     @nn.compact
-    def __call__(self, obs: Obs) -> jax.Array:
-        return BackboneNetwork(self.config, 1, 1.0, name="network")(obs)[:, 0]
+    def __call__(self, obs: Obs, carry: tuple | None = None, start: jax.Array | None = None):
+        out = BackboneNetwork(self.config, 1, 1.0, name="network")(obs, carry, start)
+        if carry is None:
+            return out[:, 0]
+        value, carry = out
+        return value[..., 0], carry
 
 
 class ActorCritic(NamedTuple):
@@ -129,6 +166,11 @@ class ActorCritic(NamedTuple):
     # Policy network's Mamba2 activations: {"layer_i": {"dt": (B, L, H), "B": (B, L, N),
     # "C": (B, L, N), "gate": (B, L, d_inner)}}; {} for backbones without Mamba2 layers.
     intermediates: Callable[[Params, Obs], dict]
+    # Temporal mode (config.temporal, ssd_mamba2 only; None otherwise). Carry: per network, one
+    # Mamba2Cache per fusion layer, batch-leading. Sequences: obs leaves (B, T, ...), start (B, T).
+    initial_carry: Callable[[int], Any] | None = None  # batch -> {"policy": carry, "value": carry}
+    policy_sequence: Callable | None = None  # (params, obs, carry, start) -> (mean (B, T, A), log_std, carry)
+    value_sequence: Callable | None = None  # (params, obs, carry, start) -> (value (B, T), carry)
 
 
 def make_policy(
@@ -196,4 +238,28 @@ def make_policy(
             if f"fusion_{index}" in sown
         }
 
-    return ActorCritic(init, policy_apply, value_apply, intermediates)
+    if not config.temporal:
+        return ActorCritic(init, policy_apply, value_apply, intermediates)
+
+    d_inner = config.expand * config.token_width
+
+    def initial_carry(batch: int):
+        zero = Mamba2Cache(
+            conv_state=jnp.zeros((batch, config.d_conv - 1, d_inner + 2 * config.d_state), jnp.float32),
+            ssm_state=jnp.zeros((batch, d_inner // config.head_dim, config.head_dim, config.d_state), jnp.float32),
+        )
+        layers = tuple(zero for _ in range(config.num_layers))
+        return {"policy": layers, "value": layers}
+
+    def sequence_obs(obs: Obs) -> Obs:
+        b, t = obs["proprio"].shape[:2]
+        flat = check({k: obs[k].reshape((b * t,) + obs[k].shape[2:]) for k in ("proprio", "depth")})
+        return {k: v.reshape((b, t) + v.shape[1:]) for k, v in flat.items()}
+
+    def policy_sequence(params: Params, obs: Obs, carry, start: jax.Array):
+        return policy.apply({"params": params["policy"]}, sequence_obs(obs), carry, start)
+
+    def value_sequence(params: Params, obs: Obs, carry, start: jax.Array):
+        return value.apply({"params": params["value"]}, sequence_obs(obs), carry, start)
+
+    return ActorCritic(init, policy_apply, value_apply, intermediates, initial_carry, policy_sequence, value_sequence)

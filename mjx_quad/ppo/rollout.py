@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 
@@ -22,29 +22,37 @@ class Transition(NamedTuple):
     done: jax.Array  # (T, B)
     truncated: jax.Array  # (T, B)
     metrics: dict  # (T, B) per-episode totals, valid where done
+    start: Any  # (T, B) bool, s_t is an episode's first observation (recurrent policies); None otherwise
 
 
 def rollout(
     env_step: Callable[[EnvState, jax.Array], EnvState],
-    act: Callable[[dict, jax.Array], tuple[jax.Array, jax.Array, jax.Array]],
-    value: Callable[[dict], jax.Array],
+    act: Callable,
+    value: Callable,
     env_state: EnvState,
+    agent: Any,
     rng: jax.Array,
     unroll_length: int,
-) -> tuple[EnvState, Transition]:
-    """Runs `unroll_length` batched steps. `act(obs, rng) -> (action, log_prob, value)` and
-    `env_step` work on the whole batch (B environments)."""
+) -> tuple[tuple[EnvState, Any], Transition]:
+    """Runs `unroll_length` batched steps over B environments.
+
+    `act(obs, rng, agent) -> (action, log_prob, value, carry)` and `value(obs, carry) -> (B,)`.
+    `agent` is None for feed-forward policies, or {"carry": recurrent state, "start": (B,) bool}
+    for recurrent ones: the carry after s_t is handed on, and `start` becomes the step's `done`.
+    """
 
     def one_step(carry, key):
-        state = carry
-        action, log_prob, v = act(state.obs, key)
+        state, agent = carry
+        action, log_prob, v, recurrent = act(state.obs, key, agent)
         next_state = env_step(state, action)
         transition = Transition(
-            obs=state.obs, action=action, log_prob=log_prob, value=v, next_value=value(next_state.final_obs),
-            reward=next_state.reward, done=next_state.done, truncated=next_state.truncated,
-            metrics=next_state.metrics,
+            obs=state.obs, action=action, log_prob=log_prob, value=v,
+            next_value=value(next_state.final_obs, recurrent), reward=next_state.reward, done=next_state.done,
+            truncated=next_state.truncated, metrics=next_state.metrics,
+            start=None if agent is None else agent["start"],
         )  # fmt: skip
-        return next_state, transition
+        next_agent = None if agent is None else {"carry": recurrent, "start": next_state.done > 0}
+        return (next_state, next_agent), transition
 
     keys = jax.random.split(rng, unroll_length)
-    return jax.lax.scan(one_step, env_state, keys)
+    return jax.lax.scan(one_step, (env_state, agent), keys)

@@ -39,6 +39,7 @@ class TrainState(NamedTuple):
     rng: jax.Array
     env_steps: jax.Array  # int32, environment steps taken so far (drives LR decay and curriculum)
     iteration: jax.Array  # int32
+    agent: Any = None  # temporal policies: {"carry": recurrent state per env, "start": (num_envs,) bool}
 
 
 def make_optimizer(cfg: PPOConfig) -> optax.GradientTransformation:
@@ -67,9 +68,12 @@ def init_train_state(env: QuadrupedEnv, ac: ActorCritic, cfg: RunConfig, rng: ja
     density = obstacle_density(cfg.env.curriculum, 0, cfg.ppo.total_env_steps)
     env_state = jax.vmap(lambda k: env.reset(k, density))(jax.random.split(k_env, cfg.ppo.num_envs))
     normalizer = running_statistics.init_state(jax.ShapeDtypeStruct(env.observation_shapes["proprio"], jnp.float32))
+    agent = None
+    if ac.initial_carry is not None:
+        agent = {"carry": ac.initial_carry(cfg.ppo.num_envs), "start": jnp.ones(cfg.ppo.num_envs, bool)}
     return TrainState(
         params=params, opt_state=make_optimizer(cfg.ppo).init(params), normalizer=normalizer,
-        env_state=env_state, rng=k_next, env_steps=jnp.int32(0), iteration=jnp.int32(0),
+        env_state=env_state, rng=k_next, env_steps=jnp.int32(0), iteration=jnp.int32(0), agent=agent,
     )  # fmt: skip
 
 
@@ -80,6 +84,12 @@ def make_iteration(env: QuadrupedEnv, ac: ActorCritic, cfg: RunConfig, num_shard
     sharded = num_shards > 1
     local_envs = ppo.num_envs // num_shards
     local_minibatch = ppo.minibatch_size // num_shards
+    temporal = ac.initial_carry is not None
+    if temporal and local_envs % ppo.num_minibatches:
+        raise ValueError(
+            f"temporal policies train on whole unrolls: ppo.num_envs={ppo.num_envs} (per device {local_envs}) "
+            f"must be divisible by the number of minibatches ({ppo.num_minibatches})"
+        )
     optimizer = make_optimizer(ppo)
     env_step = jax.vmap(env.step)
     clip = ppo.obs_clip if ppo.normalize_observations else None
@@ -99,41 +109,80 @@ def make_iteration(env: QuadrupedEnv, ac: ActorCritic, cfg: RunConfig, num_shard
         env_state = env.set_density(state.env_state, density)
         params, normalizer = state.params, state.normalizer
 
-        def act(obs, key):
-            nobs = normalize_obs(normalizer, obs, clip)
-            mean, log_std = ac.policy_apply(params, nobs)
+        def sample(mean, log_std, key):
             # Noise for all environments from one key, then this shard's rows: any sharding samples
             # the same actions as one device.
             noise = local_slice(jax.random.normal(key, (ppo.num_envs, mean.shape[-1])))
             action = mean + jnp.exp(log_std) * noise
-            return action, gaussian_log_prob(action, mean, log_std), ac.value_apply(params, nobs)
+            return action, gaussian_log_prob(action, mean, log_std)
 
-        def value(obs):
-            return ac.value_apply(params, normalize_obs(normalizer, obs, clip))
+        def one_step(obs):
+            return jax.tree.map(lambda x: x[:, None], normalize_obs(normalizer, obs, clip))
 
-        env_state, traj = rollout(env_step, act, value, env_state, k_roll, ppo.unroll_length)
+        def act(obs, key, agent):
+            if not temporal:
+                nobs = normalize_obs(normalizer, obs, clip)
+                mean, log_std = ac.policy_apply(params, nobs)
+                return (*sample(mean, log_std, key), ac.value_apply(params, nobs), None)
+            seq, start = one_step(obs), agent["start"][:, None]
+            mean, log_std, policy_carry = ac.policy_sequence(params, seq, agent["carry"]["policy"], start)
+            v, value_carry = ac.value_sequence(params, seq, agent["carry"]["value"], start)
+            return (*sample(mean[:, 0], log_std, key), v[:, 0], {"policy": policy_carry, "value": value_carry})
+
+        def value(obs, carry):
+            if not temporal:
+                return ac.value_apply(params, normalize_obs(normalizer, obs, clip))
+            v, _ = ac.value_sequence(params, one_step(obs), carry["value"], jnp.zeros((local_envs, 1), bool))
+            return v[:, 0]
+
+        (env_state, agent), traj = rollout(env_step, act, value, env_state, state.agent, k_roll, ppo.unroll_length)
         advantage, target = compute_gae(
             traj.reward * ppo.reward_scaling, traj.value, traj.next_value, traj.done, traj.truncated,
             ppo.gamma, ppo.gae_lambda,
         )  # fmt: skip
 
         n = local_envs * ppo.unroll_length
-        flat = lambda x: x.reshape((n,) + x.shape[2:])  # noqa: E731
-        data = Minibatch(
-            obs=jax.tree.map(flat, normalize_obs(normalizer, traj.obs, clip)), action=flat(traj.action),
-            log_prob=flat(traj.log_prob), advantage=flat(advantage), target=flat(target),
-        )  # fmt: skip
+        if temporal:
+            # Whole unrolls per environment, (envs, T, ...), each with the state it started from.
+            env_major = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731
+            seq_obs = jax.tree.map(env_major, normalize_obs(normalizer, traj.obs, clip))
+            seq_obs |= {"carry": state.agent["carry"], "start": env_major(traj.start)}
+            data = Minibatch(
+                obs=seq_obs, action=env_major(traj.action), log_prob=env_major(traj.log_prob),
+                advantage=env_major(advantage), target=env_major(target),
+            )  # fmt: skip
+            rows, per_minibatch = local_envs, local_envs // ppo.num_minibatches
+        else:
+            flat = lambda x: x.reshape((n,) + x.shape[2:])  # noqa: E731
+            data = Minibatch(
+                obs=jax.tree.map(flat, normalize_obs(normalizer, traj.obs, clip)), action=flat(traj.action),
+                log_prob=flat(traj.log_prob), advantage=flat(advantage), target=flat(target),
+            )  # fmt: skip
+            rows, per_minibatch = n, local_minibatch
+
+        def sequence_policy(params, obs):
+            net_obs = {"proprio": obs["proprio"], "depth": obs["depth"]}
+            mean, log_std, _ = ac.policy_sequence(params, net_obs, obs["carry"]["policy"], obs["start"])
+            return mean.reshape(-1, mean.shape[-1]), log_std
+
+        def sequence_value(params, obs):
+            net_obs = {"proprio": obs["proprio"], "depth": obs["depth"]}
+            v, _ = ac.value_sequence(params, net_obs, obs["carry"]["value"], obs["start"])
+            return v.reshape(-1)
+
+        policy_fn, value_fn = (sequence_policy, sequence_value) if temporal else (ac.policy_apply, ac.value_apply)
 
         def sgd_step(carry, batch: Minibatch):
             params, opt_state = carry
+            if temporal:  # (M, T, ...) sequences: the loss sees (M T) samples
+                batch = batch._replace(**{f: getattr(batch, f).reshape((-1,) + getattr(batch, f).shape[2:])
+                                          for f in ("action", "log_prob", "advantage", "target")})  # fmt: skip
             adv = batch.advantage
             if ppo.normalize_advantage:
                 mu = mean_all(adv)
                 sigma = jnp.sqrt(mean_all((adv - mu) ** 2))
                 batch = batch._replace(advantage=(adv - mu) / (sigma + 1e-8))
-            (_, stats), grads = jax.value_and_grad(ppo_loss, has_aux=True)(
-                params, batch, ac.policy_apply, ac.value_apply, ppo
-            )
+            (_, stats), grads = jax.value_and_grad(ppo_loss, has_aux=True)(params, batch, policy_fn, value_fn, ppo)
             if sharded:
                 grads = jax.lax.pmean(grads, AXIS)
                 stats = jax.lax.pmean(stats, AXIS)
@@ -141,10 +190,8 @@ def make_iteration(env: QuadrupedEnv, ac: ActorCritic, cfg: RunConfig, num_shard
             return (optax.apply_updates(params, updates), opt_state), stats
 
         def epoch(carry, key):
-            perm = jax.random.permutation(key, n)
-            batches = jax.tree.map(
-                lambda x: x[perm].reshape((ppo.num_minibatches, local_minibatch) + x.shape[1:]), data
-            )
+            perm = jax.random.permutation(key, rows)
+            batches = jax.tree.map(lambda x: x[perm].reshape((ppo.num_minibatches, per_minibatch) + x.shape[1:]), data)
             return jax.lax.scan(sgd_step, carry, batches)
 
         (new_params, new_opt), stats = jax.lax.scan(
@@ -174,7 +221,7 @@ def make_iteration(env: QuadrupedEnv, ac: ActorCritic, cfg: RunConfig, num_shard
         }  # fmt: skip
         new_state = TrainState(
             params=new_params, opt_state=new_opt, normalizer=new_normalizer, env_state=env_state, rng=rng,
-            env_steps=state.env_steps + ppo.samples_per_iteration, iteration=state.iteration + 1,
+            env_steps=state.env_steps + ppo.samples_per_iteration, iteration=state.iteration + 1, agent=agent,
         )  # fmt: skip
         return new_state, metrics
 
@@ -189,6 +236,7 @@ def state_partition_specs(state: TrainState) -> TrainState:
     return state._replace(
         params=rep(state.params), opt_state=rep(state.opt_state), normalizer=rep(state.normalizer),
         env_state=env_specs, rng=rep(state.rng), env_steps=rep(state.env_steps), iteration=rep(state.iteration),
+        agent=jax.tree.map(lambda _: PartitionSpec(None, AXIS), state.agent),
     )  # fmt: skip
 
 
