@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import functools
 import os
+import sys
+from pathlib import Path
 
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
 import jax  # noqa: E402
+import pytest  # noqa: E402
 
 from mjx_quad.config import PRESETS, RunConfig, apply_overrides, with_scene  # noqa: E402
 
@@ -29,3 +32,12 @@ def env_and_fns(scene: str, *overrides: str):
 
     env = make_env(scene, smoke_config(scene, *TEST_OVERRIDES, *overrides).env)
     return env, jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    """A fresh results directory per experiment test module, with experiments/ importable."""
+    experiments = str(Path(__file__).resolve().parents[1] / "experiments")
+    if experiments not in sys.path:
+        sys.path.insert(0, experiments)
+    return tmp_path_factory.mktemp("results")

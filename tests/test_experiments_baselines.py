@@ -4,19 +4,10 @@ figures: the scripts cannot rot. (Baselines, zero-shot, sample efficiency.)"""
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
-
-pytestmark = pytest.mark.slow
-
-
-@pytest.fixture(scope="module")
-def results(tmp_path_factory):
-    return tmp_path_factory.mktemp("results")
+pytestmark = pytest.mark.slow  # `results` (conftest) puts experiments/ on the path
 
 
 def test_baselines_then_zero_shot_then_sample_efficiency(results):
