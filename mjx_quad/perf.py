@@ -125,13 +125,15 @@ def _mjx_ray_fps(env, states, repeats: int) -> tuple[float, Timing]:
     on the full model (every obstacle and goal as a geom) with the robot's geoms excluded by group."""
     from mujoco import mjx
 
+    from mjx_quad.envs.scenes import mocap_ids
+
     model = env._full_model.__copy__()
     robot_geoms = model.geom_bodyid >= 1
     robot_geoms &= np.isin(model.geom_bodyid, env._robot_bodies)
     model.geom_group[robot_geoms] = 3
     mx = mjx.put_model(model)
-    mocap_obst = _mocap_rows(model, "obstacle_")
-    mocap_goal = _mocap_rows(model, "goal_")
+    mocap_obst = mocap_ids(model, "obstacle_")
+    mocap_goal = mocap_ids(model, "goal_")
     layout = states.info.layout
     n = states.reward.shape[0]
     park = jnp.array([0.0, 0.0, -50.0])
@@ -160,12 +162,6 @@ def _mjx_ray_fps(env, states, repeats: int) -> tuple[float, Timing]:
 
     timing = time_jitted(jax.vmap(render), datas, states.data.qpos, repeats=repeats)
     return n / timing.median_s, timing
-
-
-def _mocap_rows(model, prefix: str) -> np.ndarray:
-    from mjx_quad.envs.scenes import mocap_ids
-
-    return mocap_ids(model, prefix)
 
 
 # --------------------------------------------------------------------------------------------------
