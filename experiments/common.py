@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mjx_quad.xla_flags import apply_default_xla_flags
+
 ROOT = Path(__file__).resolve().parent
 RESULTS = ROOT / "results"
 sys.path.insert(0, str(ROOT.parent))
@@ -50,6 +52,7 @@ QUICK_BACKBONES = ("proprio_only", "ssd_mamba2")
 
 
 def parser(description: str) -> argparse.ArgumentParser:
+    apply_default_xla_flags()  # every experiment builds its parser first, before any device use
     p = argparse.ArgumentParser(description=description)
     p.add_argument("--quick", action="store_true", help="tiny CPU-sized runs (what the tests execute)")
     p.add_argument("--out", default=None, help="results directory")

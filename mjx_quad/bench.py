@@ -11,6 +11,8 @@ import argparse
 import json
 import sys
 
+from mjx_quad.xla_flags import apply_default_xla_flags
+
 SUITES = ("env", "depth", "model", "train", "latency", "all")
 SCENES = ("thin", "rugged", "sphere", "flat", "moving")
 BACKBONES = ("ssd_mamba2", "transformer", "transformer_vision", "mamba2_vision", "proprio_only")
@@ -38,6 +40,7 @@ def _names(valid: tuple[str, ...]):
 
 
 def main(argv: list[str] | None = None) -> int:
+    apply_default_xla_flags()
     p = argparse.ArgumentParser(prog="python -m mjx_quad.bench", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     p.add_argument("suite", choices=SUITES)

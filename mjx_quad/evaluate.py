@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from mjx_quad.config import SCENES, apply_overrides
+from mjx_quad.xla_flags import apply_default_xla_flags
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -251,6 +252,7 @@ def _save_frames(frames, path: str, fps: int) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    apply_default_xla_flags()
     args = build_parser().parse_args(argv)
     from mjx_quad.checkpoint import CheckpointError
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from mjx_quad.config import PRESETS, SCENES, RunConfig, apply_overrides, to_dict, with_scene
 from mjx_quad.models.config import BACKBONES
+from mjx_quad.xla_flags import apply_default_xla_flags
 
 _COMPILED: dict = {}  # RunConfig -> compiled training chunk (one process, several runs: tests)
 
@@ -75,6 +76,7 @@ def resolve_config(args: argparse.Namespace) -> RunConfig:
 
 
 def main(argv: list[str] | None = None) -> int:
+    apply_default_xla_flags()
     args = build_parser().parse_args(argv)
     try:
         config = resolve_config(args)

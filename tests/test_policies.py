@@ -3,6 +3,7 @@
 import dataclasses
 import functools
 import math
+import re
 
 import jax
 import jax.numpy as jnp
@@ -136,6 +137,24 @@ def test_intermediates_per_mamba_layer():
         assert shapes == {"dt": (2, L, H), "B": (2, L, 16), "C": (2, L, 16), "gate": (2, L, d_inner)}
     _, ac, params, _ = build("transformer", "smoke")
     assert jax.jit(ac.intermediates)(params, obs) == {}
+
+
+@pytest.mark.parametrize("precision, hlo", [("float32", "HIGHEST"), ("tensorfloat32", "HIGH")])
+def test_matmul_precision_reaches_every_matmul_and_conv_forward_and_backward(precision, hlo):
+    config = ModelConfig(cnn_layers=SMOKE_CNN, matmul_precision=precision)
+    ac = make_policy(config, 10, (4, 16, 16), 3)
+    params = ac.init(jax.random.key(0))
+    obs = random_obs(jax.random.key(1), 2, 10, (4, 16, 16))
+
+    def loss(p):
+        return jnp.sum(ac.policy_apply(p, obs)[0]) + jnp.sum(ac.value_apply(p, obs))
+
+    text = jax.jit(jax.grad(loss)).lower(params).as_text()
+    precisions = re.findall(r"precision = \[(\w+), \w+\]|precision_config = \[#stablehlo<precision (\w+)>", text)
+    seen = {a or b for a, b in precisions}
+    assert len(precisions) > 20 and seen == {hlo}  # convs, Dense layers, Mamba2 projections, SSD einsums
+    with pytest.raises(ValueError, match="unknown matmul_precision 'fp8'; valid: default, float32, tensorfloat32, bfloat16"):
+        ModelConfig(matmul_precision="fp8").validate()
 
 
 def test_cnn_token_grids():

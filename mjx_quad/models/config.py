@@ -7,6 +7,8 @@ import math
 
 BACKBONES = ("ssd_mamba2", "transformer", "transformer_vision", "mamba2_vision", "proprio_only")
 SCAN_IMPLS = ("chunked", "scan")
+# jax.default_matmul_precision values: precision of every matmul and conv in both networks.
+MATMUL_PRECISIONS = ("default", "float32", "tensorfloat32", "bfloat16")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,11 +47,19 @@ class ModelConfig:
     # (1 + N tokens) at a time from the carried state; training runs the chunked form over each
     # environment's whole unroll from the state stored at its start.
     temporal: bool = False
+    # Precision of matmuls and convs ("default": the backend's, full float32 here; "bfloat16": one
+    # bf16 tensor-core pass on float32 operands, accumulating in float32). Parameters, activations
+    # and the SSD recurrence stay float32 either way.
+    matmul_precision: str = "default"
 
     def validate(self) -> ModelConfig:
         """Raises ValueError (one line naming the field) on an invalid config; returns self."""
         if self.backbone not in BACKBONES:
             raise ValueError(f"unknown backbone {self.backbone!r}; valid: {', '.join(BACKBONES)}")
+        if self.matmul_precision not in MATMUL_PRECISIONS:
+            raise ValueError(
+                f"unknown matmul_precision {self.matmul_precision!r}; valid: {', '.join(MATMUL_PRECISIONS)}"
+            )
         if self.scan_impl not in SCAN_IMPLS:
             raise ValueError(f"unknown scan_impl {self.scan_impl!r}; valid: {', '.join(SCAN_IMPLS)}")
         positive = dict(

@@ -12,6 +12,7 @@ architecture, as Brax PPO and the reference code.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -190,6 +191,18 @@ def make_policy(
     policy = GaussianPolicy(config, action_size)
     value = ValueNetwork(config)
 
+    def at_precision(fn: Callable) -> Callable:
+        # The precision is recorded in each matmul/conv when traced, so backward passes inherit it.
+        if config.matmul_precision == "default":
+            return fn
+
+        @functools.wraps(fn)
+        def wrapped(*args):
+            with jax.default_matmul_precision(config.matmul_precision):
+                return fn(*args)
+
+        return wrapped
+
     def check(obs: Obs) -> Obs:
         # Shapes are static under jit, so these checks cost nothing at run time.
         needed = [
@@ -238,6 +251,7 @@ def make_policy(
             if f"fusion_{index}" in sown
         }
 
+    policy_apply, value_apply, intermediates = map(at_precision, (policy_apply, value_apply, intermediates))
     if not config.temporal:
         return ActorCritic(init, policy_apply, value_apply, intermediates)
 
@@ -262,4 +276,5 @@ def make_policy(
     def value_sequence(params: Params, obs: Obs, carry, start: jax.Array):
         return value.apply({"params": params["value"]}, sequence_obs(obs), carry, start)
 
+    policy_sequence, value_sequence = at_precision(policy_sequence), at_precision(value_sequence)
     return ActorCritic(init, policy_apply, value_apply, intermediates, initial_carry, policy_sequence, value_sequence)

@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# Does it learn? The paper's setting on `thin` for SSD-Mamba2 and proprio_only at one equal budget,
+# each evaluated on 64 episodes; then, if time is left, the iteration profile.
+source experiments/gpu/setup.sh
+export XLA_FLAGS="--xla_gpu_experimental_enable_fusion_autotuner=false"
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/gpu.txt
+F() { grep -v -i -E "warp|^WARNING|absl|^\s*$"; }
+STEPS=${STEPS:-8388608}
+run() { local model=$1 limit=$2 tag=$3
+  timeout $((limit + 90)) python3 -m mjx_quad.train --env thin --model $model --total-steps $STEPS --time-limit $limit \
+    --run-dir /tmp/run_$tag train.log_every=32 train.checkpoint_every=256 train.iterations_per_call=16 2>&1 | F | tee -a $OUT/train.log | tail -6
+  cp /tmp/run_$tag/metrics.jsonl $OUT/metrics_$tag.jsonl
+  timeout 100 python3 -m mjx_quad.evaluate --checkpoint /tmp/run_$tag --env thin --episodes 64 --json $OUT/eval_${tag}_thin.json 2>&1 | F | tail -7; }
+run ssd_mamba2 280 ssd
+run proprio_only 100 prop
+echo "elapsed ${SECONDS}s"
+[ $SECONDS -lt 470 ] && timeout $((560 - SECONDS)) python3 experiments/gpu/profile_probe.py ssd_mamba2 2>&1 | F | tee $OUT/profile.txt | cut -c1-250
+echo "elapsed ${SECONDS}s"
