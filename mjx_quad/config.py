@@ -139,7 +139,12 @@ class DepthConfig:
     noise_max_pixels: int = 30
     max_boxes: int = 24  # culling: nearest objects in the view frustum tested per camera
     max_spheres: int = 24
-    hfield_steps: int = 32  # heightfield cells walked per ray
+    # Heightfield cells walked per ray (the rugged caster's cost is linear in it). Rays that run
+    # out of steps get the terrain's lowest plane (error <= 5 cm relief / |v_z|). Measured over
+    # 1,600 frames of the rugged env under random actions (camera 0.19-0.27 m high): 16 steps left
+    # no such pixel, 12 left 4e-6 of them; `bench depth` reports the fraction for its own poses.
+    # `hfield_step_bound` gives the count that is exact for any ray (about 20-37 here).
+    hfield_steps: int = 16
 
     def validate(self) -> None:
         for name in ("height", "width", "frames", "max_boxes", "max_spheres", "hfield_steps"):

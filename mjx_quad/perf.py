@@ -110,8 +110,12 @@ def bench_depth(scene: str, num_envs: int, overrides=(), repeats: int = 5, basel
     render = jax.vmap(env.render_depth)
     ours = time_jitted(lambda s: render(s), states, repeats=repeats)
     d = cfg.env.depth
+    extra = {}
+    if env.grid is not None:  # share of pixels whose heightfield walk ran out of steps
+        extra["hfield_fallback_fraction"] = float(jnp.mean(jax.jit(jax.vmap(env.hfield_fallback_mask))(states)))
+        extra["hfield_steps"] = d.hfield_steps
     out = [record(f"depth/{scene}/ours", num_envs, num_envs / ours.median_s, "frames/s", ours,
-                  resolution=f"{d.height}x{d.width}")]  # fmt: skip
+                  resolution=f"{d.height}x{d.width}", **extra)]  # fmt: skip
     if baseline:
         mjx_fps, mjx_timing = _mjx_ray_fps(env, states, repeats=max(1, repeats // 2))
         out.append(record(f"depth/{scene}/vmap(mjx.ray)", num_envs, mjx_fps, "frames/s", mjx_timing,

@@ -14,5 +14,8 @@ run() { local model=$1 limit=$2 tag=$3
 run ssd_mamba2 280 ssd
 run proprio_only 100 prop
 echo "elapsed ${SECONDS}s"
-[ $SECONDS -lt 470 ] && timeout $((560 - SECONDS)) python3 experiments/gpu/profile_probe.py ssd_mamba2 2>&1 | F | tee $OUT/profile.txt | cut -c1-250
+B="python3 -m mjx_quad.bench"
+[ $SECONDS -lt 520 ] && timeout 40 $B depth --scenes rugged --envs 4096 --no-baseline --out $OUT/bench.jsonl 2>&1 | F | grep rugged | grep -v '^{'
+[ $SECONDS -lt 540 ] && timeout 30 $B latency --out $OUT/bench.jsonl 2>&1 | F | grep -v '^{'
+[ $SECONDS -lt 480 ] && timeout $((575 - SECONDS)) python3 experiments/gpu/profile_probe.py ssd_mamba2 2>&1 | F | tee $OUT/profile.txt | cut -c1-250
 echo "elapsed ${SECONDS}s"

@@ -240,6 +240,12 @@ class QuadrupedEnv:
         cam_pos, cam_mat = self._camera_pose(state.data.qpos)
         return self._cast(state.info.layout, cam_pos, cam_mat)
 
+    def hfield_fallback_mask(self, state: EnvState) -> jax.Array:
+        """(H, W) bool: pixels of `render_depth(state)` whose heightfield walk ran out of
+        `depth.hfield_steps` (they show the terrain's lowest plane); all False without terrain."""
+        cam_pos, cam_mat = self._camera_pose(state.data.qpos)
+        return self._cast(state.info.layout, cam_pos, cam_mat, depth_lib.hfield_fallback_mask)
+
     def depth_scene(self, layout: Layout) -> depth_lib.DepthScene:
         """World geometry the camera sees: obstacles, walls, ground or terrain, uncollected goals."""
         sc = self.scene
@@ -388,11 +394,11 @@ class QuadrupedEnv:
         trunk_mat = quat_to_mat(qpos[3:7])
         return qpos[:3] + trunk_mat @ self._cam_pos_local, trunk_mat @ self._cam_mat_local
 
-    def _cast(self, layout: Layout, cam_pos: jax.Array, cam_mat: jax.Array) -> jax.Array:
+    def _cast(self, layout: Layout, cam_pos: jax.Array, cam_mat: jax.Array, caster=depth_lib.render_depth) -> jax.Array:
         d = self.config.depth
         # Terrain heights are generated in [0, max_height]: static bounds spare a reduction per frame.
         bounds = (0.0, self.grid.max_height) if self.grid is not None else None
-        return depth_lib.render_depth(
+        return caster(
             self.depth_scene(layout), cam_pos, cam_mat, self._rays, d.near, d.far,
             max_boxes=d.max_boxes, max_spheres=d.max_spheres, hfield_steps=d.hfield_steps, hfield_bounds=bounds,
         )  # fmt: skip
