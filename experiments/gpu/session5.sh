@@ -5,17 +5,17 @@ source experiments/gpu/setup.sh
 export XLA_FLAGS="--xla_gpu_experimental_enable_fusion_autotuner=false"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/gpu.txt
 F() { grep -v -i -E "warp|^WARNING|absl|^\s*$"; }
-STEPS=${STEPS:-8388608}
+STEPS=${STEPS:-6029312}
 run() { local model=$1 limit=$2 tag=$3
   timeout $((limit + 90)) python3 -m mjx_quad.train --env thin --model $model --total-steps $STEPS --time-limit $limit \
     --run-dir /tmp/run_$tag train.log_every=32 train.checkpoint_every=256 train.iterations_per_call=16 2>&1 | F | tee -a $OUT/train.log | tail -6
   cp /tmp/run_$tag/metrics.jsonl $OUT/metrics_$tag.jsonl
   timeout 100 python3 -m mjx_quad.evaluate --checkpoint /tmp/run_$tag --env thin --episodes 64 --json $OUT/eval_${tag}_thin.json 2>&1 | F | tail -7; }
-run ssd_mamba2 280 ssd
-run proprio_only 100 prop
+run ssd_mamba2 190 ssd
+run proprio_only 50 prop
 echo "elapsed ${SECONDS}s"
 B="python3 -m mjx_quad.bench"
-[ $SECONDS -lt 520 ] && timeout 40 $B depth --scenes rugged --envs 4096 --no-baseline --out $OUT/bench.jsonl 2>&1 | F | grep rugged | grep -v '^{'
-[ $SECONDS -lt 540 ] && timeout 30 $B latency --out $OUT/bench.jsonl 2>&1 | F | grep -v '^{'
-[ $SECONDS -lt 480 ] && timeout $((575 - SECONDS)) python3 experiments/gpu/profile_probe.py ssd_mamba2 2>&1 | F | tee $OUT/profile.txt | cut -c1-250
+[ $SECONDS -lt 400 ] && timeout 40 $B depth --scenes rugged --envs 4096 --no-baseline --out $OUT/bench.jsonl 2>&1 | F | grep rugged | grep -v '^{'
+[ $SECONDS -lt 420 ] && timeout 30 $B latency --out $OUT/bench.jsonl 2>&1 | F | grep -v '^{'
+[ $SECONDS -lt 360 ] && timeout $((450 - SECONDS)) python3 experiments/gpu/profile_probe.py ssd_mamba2 2>&1 | F | tee $OUT/profile.txt | cut -c1-250
 echo "elapsed ${SECONDS}s"
