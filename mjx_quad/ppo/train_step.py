@@ -49,7 +49,11 @@ def make_optimizer(cfg: PPOConfig) -> optax.GradientTransformation:
 
     def adam(lr: float) -> optax.GradientTransformation:
         schedule = optax.linear_schedule(lr, 0.0, total_updates) if cfg.lr_schedule == "linear" else lr
-        return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(schedule, eps=cfg.adam_eps))
+        # One flat vector per network: the same maths, but the clip and Adam run as a handful of
+        # kernels instead of several per parameter array (~250 arrays for SSD-Mamba2).
+        return optax.flatten(
+            optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(schedule, eps=cfg.adam_eps))
+        )
 
     def labels(params):
         return {k: jax.tree.map(lambda _, k=k: k, v) for k, v in params.items()}
