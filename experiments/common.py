@@ -88,14 +88,20 @@ def evaluate_run(run_dir: Path, scene: str, episodes: int) -> dict:
     return evaluate(str(run_dir), scene, episodes=episodes)
 
 
-def learning_curves(run_dir: Path, key: str = "episode/return") -> tuple[np.ndarray, np.ndarray]:
-    """(iterations,) env steps and (iterations, seeds) values of `key`, NaN where no episode ended."""
+def learning_curves(run_dir: Path, key: str = "episode/return", smooth: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """(iterations,) env steps and (iterations, seeds) values of `key`, NaN where no episode ended.
+
+    smooth > 1: per-seed mean over the episodes that ended in the last `smooth` iterations (a
+    trailing window weighted by episode count), since one iteration ends only a few episodes."""
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     steps = np.asarray([r["env_steps"] for r in rows], float)
-    values = np.asarray([r[key] for r in rows], float)
-    episodes = np.asarray([r["episodes"] for r in rows], float)
-    values = np.where(episodes > 0, values, np.nan)
-    return steps, values.reshape(len(rows), -1)
+    values = np.asarray([r[key] for r in rows], float).reshape(len(rows), -1)
+    episodes = np.asarray([r["episodes"] for r in rows], float).reshape(len(rows), -1)
+    if smooth > 1:
+        window = lambda x: np.stack([np.convolve(c, np.ones(smooth))[: len(c)] for c in x.T], 1)  # noqa: E731
+        total, count = window(np.where(episodes > 0, values * episodes, 0.0)), window(episodes)
+        return steps, np.where(count > 0, total / np.maximum(count, 1e-9), np.nan)
+    return steps, np.where(episodes > 0, values, np.nan)
 
 
 def plot_curves(curves: dict[str, tuple[np.ndarray, np.ndarray]], path: Path, ylabel: str, title: str) -> None:

@@ -17,6 +17,7 @@ def main(argv=None) -> Path:
     p = parser(__doc__)
     p.add_argument("--runs", default=None)
     p.add_argument("--fraction", type=float, default=0.5, help="threshold as a fraction of the best final return")
+    p.add_argument("--smooth", type=int, default=10, help="iterations per trailing window of the curves (1: raw)")
     args = p.parse_args(argv)
     runs = Path(args.runs or RESULTS / "baselines" / "runs")
     out = Path(args.out or RESULTS / "sample_efficiency")
@@ -24,10 +25,12 @@ def main(argv=None) -> Path:
     names = sorted(d.name for d in runs.iterdir() if (d / "metrics.jsonl").exists()) if runs.is_dir() else []
     if not names:
         raise SystemExit(f"error: no runs with metrics.jsonl in {runs}; run experiments/baselines.py first")
-    ret = {n: learning_curves(runs / n, "episode/return") for n in names}
-    dist = {n: learning_curves(runs / n, "episode/distance") for n in names}
+    ret = {n: learning_curves(runs / n, "episode/return", args.smooth) for n in names}
+    dist = {n: learning_curves(runs / n, "episode/distance", args.smooth) for n in names}
+    coll = {n: learning_curves(runs / n, "episode/collisions", args.smooth) for n in names}
     plot_curves(ret, out / "return_vs_steps.png", "episode return", "sample efficiency: return (mean +/- std over seeds)")
     plot_curves(dist, out / "distance_vs_steps.png", "distance moved (m)", "sample efficiency: distance")
+    plot_curves(coll, out / "collisions_vs_steps.png", "collisions per episode", "collisions (steps in contact with obstacles)")
     with np.errstate(all="ignore"):
         finals = {n: float(np.nanmean(v[-max(1, len(v) // 10):])) for n, (_, v) in ret.items()}
         best = max(x for x in finals.values() if np.isfinite(x)) if any(np.isfinite(list(finals.values()))) else np.nan

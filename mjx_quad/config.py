@@ -271,6 +271,10 @@ class PPOConfig:
     reward_scaling: float = 1.0
     normalize_observations: bool = True  # running mean/var of proprio
     obs_clip: float = 10.0
+    # The first episodes start at uniform random points of the time limit (as legged_gym does):
+    # otherwise every environment that survives reaches the limit in the same iteration, and one
+    # rollout in every episode_length steps is all fresh starts (the dips of the first GPU curves).
+    stagger_episodes: bool = True
 
     @property
     def samples_per_iteration(self) -> int:

@@ -109,3 +109,23 @@ def test_metrics_and_config_are_written(finished_run):
     assert len(lines) == 4
     assert checkpoint.read_config(finished_run).model.backbone == "proprio_only"
     assert any(Path(finished_run / "tb").iterdir())
+
+
+def test_first_episodes_are_staggered_over_the_time_limit():
+    from mjx_quad.config import apply_overrides
+    from mjx_quad.envs import make_env
+    from mjx_quad.models.policies import make_policy
+    from mjx_quad.ppo.train_step import init_train_state
+
+    cfg = apply_overrides(smoke_config("flat"), ["model.backbone=proprio_only", "ppo.num_envs=64", "ppo.minibatch_size=64"])
+    env = make_env("flat", cfg.env)
+    ac = make_policy(cfg.model, 93, env.observation_shapes["depth"], env.action_size)
+    limit = cfg.env.termination.episode_length
+    lengths = {}
+    for stagger in (True, False):
+        run_cfg = apply_overrides(cfg, [f"ppo.stagger_episodes={stagger}"])
+        state = jax.jit(lambda k, c=run_cfg: init_train_state(env, ac, c, k))(jax.random.PRNGKey(0))
+        lengths[stagger] = np.asarray(state.env_state.info.episode.length)
+    assert lengths[True].min() >= 0 and lengths[True].max() < limit
+    assert len(np.unique(lengths[True])) > limit // 2  # 64 draws over 16 values cover most of them
+    assert np.all(lengths[False] == 0)

@@ -66,11 +66,17 @@ def normalize_obs(normalizer, obs: dict, clip: float | None) -> dict:
 
 
 def init_train_state(env: QuadrupedEnv, ac: ActorCritic, cfg: RunConfig, rng: jax.Array) -> TrainState:
-    """Fresh parameters, optimiser, normaliser and a batch of `num_envs` reset environments."""
-    k_params, k_env, k_next = jax.random.split(rng, 3)
+    """Fresh parameters, optimiser, normaliser and a batch of `num_envs` reset environments (with
+    `ppo.stagger_episodes`, each part-way through its first episode's time limit)."""
+    k_params, k_env, k_next, k_stagger = jax.random.split(rng, 4)
     params = ac.init(k_params)
     density = obstacle_density(cfg.env.curriculum, 0, cfg.ppo.total_env_steps)
     env_state = jax.vmap(lambda k: env.reset(k, density))(jax.random.split(k_env, cfg.ppo.num_envs))
+    if cfg.ppo.stagger_episodes:
+        limit = cfg.env.termination.episode_length
+        elapsed = jax.random.randint(k_stagger, (cfg.ppo.num_envs,), 0, limit, jnp.int32)
+        episode = env_state.info.episode.replace(length=elapsed)
+        env_state = env_state.replace(info=env_state.info.replace(episode=episode))
     normalizer = running_statistics.init_state(jax.ShapeDtypeStruct(env.observation_shapes["proprio"], jnp.float32))
     agent = None
     if ac.initial_carry is not None:
