@@ -78,7 +78,7 @@ def test_scan_chunked_step_match_sequential_loop(L, with_state, with_reset):
     y, state = scan_jit(x, dt, A, B, C, initial_state, r)
     np.testing.assert_allclose(y, y_ref, **tol)
     np.testing.assert_allclose(state, state_ref, **tol)
-    for chunk_size in (16, 7):  # neither divides 5, 17 or 100; 16 divides 64
+    for chunk_size in (16, 7, 64):  # 16, 7 divide none of 5, 17, 100; 64 makes L <= 64 one chunk (the model)
         y, state = chunked_jit(x, dt, A, B, C, chunk_size=chunk_size, initial_state=initial_state, reset=r)
         np.testing.assert_allclose(y, y_ref, **tol)
         np.testing.assert_allclose(state, state_ref, **tol)

@@ -139,6 +139,10 @@ def ssd_chunked(
     # 2. State of each chunk at its end, from its own tokens only (last row of the segsums).
     decay_to_end = jnp.exp(intra[..., -1, :]).transpose(1, 2, 0)  # (c, l, H)
     chunk_states = jnp.einsum("cln,clhp->chpn", B, x_dt * decay_to_end[..., None], preferred_element_type=f32)
+    if num_chunks == 1 and initial_state is None:
+        # One chunk from a zero state (the policy's 17-token sequences): no state enters the chunk,
+        # so steps 3-4 would only add zeros; the chunk's own end state is the final state.
+        return y_diag.reshape(chunk_size, H, P)[:L], chunk_states[0]
     # 3. Pass states between chunks: a recurrence over c + 1 boundaries, itself a small segsum.
     if initial_state is None:
         initial_state = jnp.zeros((H, P, N), f32)
