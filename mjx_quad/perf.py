@@ -199,8 +199,10 @@ def bench_train(scene: str, backbone: str, overrides=(), iterations: int = 3, br
         runs.append(time.perf_counter() - t0)
     steps = cfg.ppo.samples_per_iteration * cfg.train.iterations_per_call * cfg.train.num_seeds
     median = statistics.median(runs)
-    out = [record(f"train/{scene}/{backbone}", cfg.ppo.num_envs, steps / median, "env steps/s",
-                  Timing(compile_s, median, runs), samples_per_iteration=cfg.ppo.samples_per_iteration)]  # fmt: skip
+    name = f"train/{scene}/{backbone}" + (f"/{cfg.train.num_seeds}seeds" if cfg.train.num_seeds > 1 else "")
+    out = [record(name, cfg.ppo.num_envs, steps / median, "env steps/s",
+                  Timing(compile_s, median, runs), samples_per_iteration=cfg.ppo.samples_per_iteration,
+                  seeds=cfg.train.num_seeds)]  # fmt: skip
     if breakdown:
         out[0]["breakdown_s_per_iteration"] = _breakdown(env, ac, cfg, state, median / cfg.train.iterations_per_call)
     return out
