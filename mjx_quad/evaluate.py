@@ -14,6 +14,7 @@ import argparse
 import dataclasses
 import functools
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -215,7 +216,8 @@ def write_video(result: dict, path: str, size: int = 320) -> None:
             rgb = renderer.render()
             frames.append(np.concatenate([rgb, _depth_panel(depth[t], size)], axis=1))
     except Exception as e:  # no GL context on this machine, most likely
-        raise RuntimeError(f"cannot render a video here ({type(e).__name__}: {e}); set MUJOCO_GL=egl on a GPU host") from None
+        gl = os.environ.get("MUJOCO_GL", "glfw")
+        raise RuntimeError(f"cannot render a video with MUJOCO_GL={gl} here ({type(e).__name__}: {e})") from None
     _save_frames(frames, path, fps=int(round(1 / env.config.robot.ctrl_dt)))
 
 
@@ -238,23 +240,44 @@ def _depth_panel(stack: np.ndarray, size: int) -> np.ndarray:
 
 
 def _save_frames(frames, path: str, fps: int) -> None:
-    if path.endswith(".gif"):
-        from PIL import Image
-
-        images = [Image.fromarray(f) for f in frames[::2]]
-        images[0].save(path, save_all=True, append_images=images[1:], duration=int(2000 / fps), loop=0)
-        return
+    """Writes `frames` to a temporary file beside `path`, then renames it: never a partial video."""
+    stem, ext = os.path.splitext(path)
+    tmp = f"{stem}.partial{ext}"
     try:
-        import imageio.v2 as imageio
-    except ImportError:
-        raise RuntimeError(f"writing {path!r} needs imageio[ffmpeg]; use a .gif path instead") from None
-    imageio.mimwrite(path, frames, fps=fps)
+        if ext == ".gif":
+            from PIL import Image
+
+            images = [Image.fromarray(f) for f in frames[::2]]
+            images[0].save(tmp, save_all=True, append_images=images[1:], duration=int(2000 / fps), loop=0)
+        else:
+            try:
+                import imageio.v2 as imageio
+            except ImportError:
+                raise RuntimeError(f"writing {path!r} needs imageio[ffmpeg]; use a .gif path instead") from None
+            imageio.mimwrite(tmp, frames, fps=fps)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+VIDEO_FORMATS = (".gif", ".mp4")
 
 
 def main(argv: list[str] | None = None) -> int:
     apply_default_xla_flags()
     args = build_parser().parse_args(argv)
     from mjx_quad.checkpoint import CheckpointError
+
+    if args.video:
+        if not args.video.endswith(VIDEO_FORMATS):
+            print(f"error: --video {args.video!r}: unknown format; valid: {', '.join(VIDEO_FORMATS)}", file=sys.stderr)
+            return 2
+        if not Path(args.video).resolve().parent.is_dir():
+            print(f"error: --video {args.video!r}: directory {str(Path(args.video).parent)!r} does not exist", file=sys.stderr)
+            return 2
+        # Headless offscreen rendering; MuJoCo picks its GL backend when first imported (not yet here).
+        os.environ.setdefault("MUJOCO_GL", "egl")
 
     try:
         result = evaluate(args.checkpoint, args.env, args.episodes, args.seeds, args.max_steps, args.deterministic,
@@ -266,7 +289,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps({k: v for k, v in result.items() if k not in ("trajectory", "env_object")}, indent=2))
     if args.video:
-        write_video(result, args.video)
+        try:
+            write_video(result, args.video)
+        except RuntimeError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
         print(f"video: {args.video}")
     return 0
 

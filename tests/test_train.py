@@ -129,3 +129,35 @@ def test_first_episodes_are_staggered_over_the_time_limit():
     assert lengths[True].min() >= 0 and lengths[True].max() < limit
     assert len(np.unique(lengths[True])) > limit // 2  # 64 draws over 16 values cover most of them
     assert np.all(lengths[False] == 0)
+
+
+def _egl_renders() -> bool:
+    probe = ("import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\"1\"/></worldbody>"
+             "</mujoco>'); mujoco.Renderer(m, 8, 8)")  # fmt: skip
+    env = {**__import__("os").environ, "MUJOCO_GL": "egl"}
+    return subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, timeout=60).returncode == 0
+
+
+def test_evaluate_cli_writes_metrics_and_video(finished_run, tmp_path):
+    import json
+
+    from PIL import Image
+
+    def evaluate(*args):
+        return subprocess.run([sys.executable, "-m", "mjx_quad.evaluate", "--checkpoint", str(finished_run), *args],
+                              cwd=tmp_path, capture_output=True, text=True, timeout=300)  # fmt: skip
+
+    bad = evaluate("--video", "clip.avi", "--json", "m.json")
+    assert bad.returncode == 2 and bad.stderr.strip().splitlines()[-1] == (
+        "error: --video 'clip.avi': unknown format; valid: .gif, .mp4")
+    assert not any(tmp_path.iterdir())  # nothing written
+    if not _egl_renders():
+        pytest.skip("no EGL: MuJoCo cannot render offscreen on this machine")
+    ok = evaluate("--env", "flat", "--episodes", "2", "--json", "m.json", "--video", "clip.gif")
+    assert ok.returncode == 0, ok.stderr
+    assert "Distance Moved (m)" in ok.stdout
+    metrics = json.loads((tmp_path / "m.json").read_text())
+    assert metrics["episodes"] == 2 and metrics["summary"]["distance"]["n"] == 1
+    gif = Image.open(tmp_path / "clip.gif")
+    assert gif.n_frames >= 2 and gif.size == (640, 320)  # third-person view beside the depth stack
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["clip.gif", "m.json"]  # no partial file left
