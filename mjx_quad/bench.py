@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 from mjx_quad.xla_flags import apply_default_xla_flags
 
-SUITES = ("env", "depth", "model", "train", "latency", "all")
+SUITES = ("env", "depth", "model", "train", "latency", "all", "report")
 SCENES = ("thin", "rugged", "sphere", "flat", "moving")
 BACKBONES = ("ssd_mamba2", "transformer", "transformer_vision", "mamba2_vision", "proprio_only")
 
@@ -53,7 +54,27 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-breakdown", action="store_true", help="train suite: skip the time breakdown")
     p.add_argument("--out", default=None, help="also append the JSON lines to this file")
     p.add_argument("overrides", nargs="*", help="config overrides section.field=value applied to every run")
-    args = p.parse_args(argv)
+    p.add_argument("--md", default=None, help="report: write the Markdown table to this file")
+    p.add_argument("files", nargs="*", default=[], help=argparse.SUPPRESS)
+    args, rest = p.parse_known_args(argv)
+    if args.suite == "report":
+        # `bench report FILE.jsonl ... [--md OUT]`: the targets next to saved measurements.
+        from mjx_quad import perf
+
+        paths = [*args.overrides, *rest]
+        missing = [x for x in paths if not os.path.isfile(x)]
+        if not paths or missing:
+            p.error(f"report needs JSON-lines files written by --out; not found: {missing or '(none given)'}")
+        table = perf.report(paths)
+        print(table, end="")
+        if args.md:
+            tmp = args.md + ".partial"
+            with open(tmp, "w") as f:
+                f.write(f"# Benchmark results\n\nRegenerate: `python -m mjx_quad.bench report {' '.join(paths)} --md {args.md}`\n\n{table}")
+            os.replace(tmp, args.md)
+        return 0
+    if rest:
+        p.error(f"unrecognized arguments: {' '.join(rest)}")
 
     from mjx_quad import perf
 

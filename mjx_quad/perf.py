@@ -48,7 +48,8 @@ def time_jitted(fn: Callable, *args, repeats: int = 5, warmup: int = 1) -> Timin
 
 
 def record(name: str, batch: int, figure: float, unit: str, timing: Timing | None = None, **extra) -> dict:
-    rec = {"name": name, "device": device_name(), "batch": batch, "figure": figure, "unit": unit}
+    rec = {"name": name, "device": device_name(), "date": time.strftime("%Y-%m-%d", time.gmtime()),
+           "batch": batch, "figure": figure, "unit": unit}  # fmt: skip
     if timing is not None:
         rec["compile_s"] = round(timing.compile_s, 2)
         rec["median_s"] = timing.median_s
@@ -327,3 +328,91 @@ def bench_token_sweep(quick: bool) -> list[dict]:
     rows = scaling_sweep(tokens, batch, 3 if quick else 10, ModelConfig(), with_forward=not quick)
     return [record(f"tokens/{r['layer']}/{r['tokens']}", r["batch"], r["train_ms"] if r["train_ms"] is not None
                    else float("nan"), "ms fwd+bwd", forward_ms=r["forward_ms"], train_mb=r["train_mb"]) for r in rows]  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------------------
+# report: the targets next to the measurements, from saved JSON lines
+# --------------------------------------------------------------------------------------------------
+
+# (measurement pattern, what is compared, ">=" or "<=", bound, the target as the issue states it)
+TARGETS = (
+    (r"env/thin/physics$", "figure", ">=", 200_000, ">= 200k control steps/s (4096+ envs)"),
+    (r"depth/(thin|sphere)/ours$", "figure", ">=", 1_000_000, ">= 1M frames/s"),
+    (r"depth/(thin|sphere)/vmap\(mjx\.ray\)$", "ratio_ours_over_baseline", ">=", 10, "ours >= 10x vmap(mjx.ray)"),
+    (r"depth/rugged/ours$", "figure", ">=", 500_000, ">= 500k frames/s"),
+    (r"train/thin/ssd_mamba2(/\d+seeds)?$", "figure", ">=", 100_000, ">= 100k env steps/s"),
+    (r"train/", "compile_s", "<=", 60, "training step compiles in <= 60 s"),
+    (r"latency/", "figure", "<=", None, "<= 1 ms on GPU, <= 5 ms on CPU"),
+)
+
+
+def _target_rows(rec: dict) -> list[tuple[str, str]]:
+    """[(target text, 'met' / 'missed')] of every target that applies to `rec`."""
+    import re
+
+    rows = []
+    for pattern, field, op, bound, text in TARGETS:
+        if not re.search(pattern, rec["name"]) or field not in rec:
+            continue
+        if pattern.startswith("env/") and rec["batch"] < 4096:
+            continue
+        if bound is None:  # latency: the bound depends on the device
+            bound = 5.0 if rec["device"].startswith("CPU") else 1.0
+        if field == "compile_s" and rec.get("compile_cached"):
+            rows.append((text, "n/a (compile was a cache hit)"))
+            continue
+        value = rec[field]
+        met = value >= bound if op == ">=" else value <= bound
+        rows.append((text, "met" if met else "missed"))
+    return rows
+
+
+def _token_rows(records: list[dict]) -> list[list[str]]:
+    """SSD-Mamba2 (chunked) vs attention at the largest common token count: memory and time."""
+    sweep = {}
+    for r in records:
+        if r["name"].startswith("tokens/"):
+            _, layer, tokens = r["name"].split("/")
+            sweep[(r["device"], r.get("date", ""), layer, int(tokens))] = r
+    rows = []
+    for device, date, layer, tokens in sorted(sweep):
+        if layer != "mamba2_chunked" or (device, date, "attention", tokens) not in sweep or tokens < 1025:
+            continue
+        ssd, att = sweep[(device, date, layer, tokens)], sweep[(device, date, "attention", tokens)]
+        mem = att["train_mb"] / ssd["train_mb"] if ssd.get("train_mb") else float("nan")
+        speed = att["figure"] / ssd["figure"] if ssd["figure"] else float("nan")
+        met = "met" if mem >= 4 and speed > 1 else "missed"
+        rows.append([f"tokens {tokens}: attention / SSD-Mamba2 memory {mem:.1f}x, time {speed:.1f}x", "", "", "",
+                     device, date, ">= 4x less memory, faster", met])  # fmt: skip
+    return rows
+
+
+def report(paths: list[str]) -> str:
+    """Markdown table of every record in the JSON-lines files `paths`, with the targets they meet."""
+    import os
+    import re
+
+    records = []
+    for path in paths:
+        fallback = re.match(r"(\d{4}-\d{2}-\d{2})", os.path.basename(path))
+        with open(path) as f:
+            for line in f:
+                if line.strip():
+                    rec = json.loads(line)
+                    rec.setdefault("date", fallback.group(1) if fallback else "")
+                    records.append(rec)
+    head = ["measurement", "batch", "figure", "unit", "device", "date", "target", "status"]
+    rows = []
+    for r in records:
+        figure = f"{r['figure']:,.1f}" if isinstance(r["figure"], (int, float)) else str(r["figure"])
+        if "ratio_ours_over_baseline" in r:
+            figure += f" (ours {r['ratio_ours_over_baseline']:.1f}x)"
+        if "compile_s" in r:
+            figure += f", compile {r['compile_s']:.1f} s"
+        targets = _target_rows(r) or [("", "")]
+        for text, status in targets:
+            rows.append([r["name"], str(r["batch"]), figure, r["unit"], r["device"], r["date"], text, status])
+    rows += _token_rows(records)
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
