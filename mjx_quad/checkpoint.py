@@ -205,3 +205,59 @@ def load_policy(path: str | Path, seed_index: int = 0, deterministic: bool = Tru
 
         initial = None
     return LoadedPolicy(jax.jit(act), config, step, params, normalizer, ac, initial)
+
+
+RUN_FILES = (CONFIG_FILE, "metrics.jsonl", "summary.json")
+
+
+def export_policy(path: str | Path, out: str | Path) -> Path:
+    """Writes `out` (.tar.gz): a run directory holding only what `load_policy` and `evaluate` need
+    from `path`'s latest (or given) checkpoint step - its policy, meta and config items - plus the
+    run's config, metrics and summary. A few MB instead of the whole training state (environments
+    included: ~0.5 GB at 2,048 envs). Written to a temporary file, then renamed."""
+    import tarfile
+
+    out = Path(out)
+    if not out.name.endswith(".tar.gz"):
+        raise CheckpointError(f"export target {str(out)!r} must end in .tar.gz")
+    if not out.parent.is_dir():
+        raise CheckpointError(f"export target directory {str(out.parent)!r} does not exist")
+    mngr, step, _ = _open(Path(path))
+    step_dir = Path(mngr.directory) / str(step)
+    run_dir = Path(mngr.directory).parent
+    tmp = out.with_name(out.name + ".partial")
+    try:
+        with tarfile.open(tmp, "w:gz") as tar:
+            for name in RUN_FILES:
+                if (run_dir / name).is_file():
+                    tar.add(run_dir / name, arcname=name)
+            for item in sorted(step_dir.iterdir()):
+                if item.name != "state":
+                    tar.add(item, arcname=f"{CHECKPOINT_SUBDIR}/{step}/{item.name}")
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m mjx_quad.checkpoint export RUN_DIR OUT.tar.gz`: a policy-only copy of a run."""
+    import argparse
+    import sys
+
+    p = argparse.ArgumentParser(prog="python -m mjx_quad.checkpoint", description=main.__doc__)
+    p.add_argument("command", choices=("export",))
+    p.add_argument("checkpoint", help="run directory or checkpoint step directory")
+    p.add_argument("out", help="archive to write (.tar.gz); unpack it and pass the folder to evaluate")
+    args = p.parse_args(argv)
+    try:
+        out = export_policy(args.checkpoint, args.out)
+    except CheckpointError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(f"exported {out} ({out.stat().st_size / 2**20:.1f} MB)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -161,3 +161,23 @@ def test_evaluate_cli_writes_metrics_and_video(finished_run, tmp_path):
     gif = Image.open(tmp_path / "clip.gif")
     assert gif.n_frames >= 2 and gif.size == (640, 320)  # third-person view beside the depth stack
     assert sorted(p.name for p in tmp_path.iterdir()) == ["clip.gif", "m.json"]  # no partial file left
+
+
+def test_exported_policy_loads_and_acts_like_the_run(finished_run, tmp_path):
+    import tarfile
+
+    archive = checkpoint.export_policy(finished_run, tmp_path / "policy.tar.gz")
+    with tarfile.open(archive) as tar:
+        names = tar.getnames()
+        tar.extractall(tmp_path / "copy", filter="data")
+    assert "config.json" in names and not any("/state" in n for n in names)
+    original, copy = checkpoint.load_policy(finished_run), checkpoint.load_policy(tmp_path / "copy")
+    assert copy.step == original.step
+    d = original.config.env.depth
+    rng = np.random.default_rng(0)
+    obs = {"proprio": rng.normal(size=(4, 93)).astype(np.float32),
+           "depth": rng.normal(size=(4, d.frames, d.height, d.width)).astype(np.float32)}  # fmt: skip
+    np.testing.assert_array_equal(np.asarray(original.act(obs)), np.asarray(copy.act(obs)))
+    with pytest.raises(checkpoint.CheckpointError, match=r"must end in \.tar\.gz"):
+        checkpoint.export_policy(finished_run, tmp_path / "policy.zip")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["copy", "policy.tar.gz"]  # no partial archive

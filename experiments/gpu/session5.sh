@@ -9,7 +9,7 @@ STEPS=${STEPS:-6029312}
 run() { local model=$1 limit=$2 tag=$3
   timeout $((limit + 90)) python3 -m mjx_quad.train --env thin --model $model --total-steps $STEPS --time-limit $limit \
     --run-dir /tmp/run_$tag train.log_every=32 train.checkpoint_every=256 train.iterations_per_call=16 2>&1 | F | tee -a $OUT/train.log | tail -6
-  cp /tmp/run_$tag/metrics.jsonl $OUT/metrics_$tag.jsonl
+  python3 -m mjx_quad.checkpoint export /tmp/run_$tag $OUT/run_$tag.tar.gz 2>&1 | F  # policy + metrics, a few MB
   timeout 100 python3 -m mjx_quad.evaluate --checkpoint /tmp/run_$tag --env thin --episodes 64 --json $OUT/eval_${tag}_thin.json 2>&1 | F | tail -7; }
 run ssd_mamba2 190 ssd
 run proprio_only 50 prop
