@@ -169,7 +169,7 @@ def test_exported_policy_loads_and_acts_like_the_run(finished_run, tmp_path):
     archive = checkpoint.export_policy(finished_run, tmp_path / "policy.tar.gz")
     with tarfile.open(archive) as tar:
         names = tar.getnames()
-        tar.extractall(tmp_path / "copy", filter="data")
+        tar.extractall(tmp_path / "copy", **({"filter": "data"} if hasattr(tarfile, "data_filter") else {}))
     assert "config.json" in names and not any("/state" in n for n in names)
     original, copy = checkpoint.load_policy(finished_run), checkpoint.load_policy(tmp_path / "copy")
     assert copy.step == original.step
