@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import platform
 import statistics
 import time
@@ -21,8 +22,19 @@ from mjx_quad.envs import make_env
 def device_name() -> str:
     dev = jax.devices()[0]
     if dev.platform == "cpu":
-        return f"CPU ({platform.processor() or platform.machine()}, {jax.device_count()} device)"
+        return f"CPU ({_cpu_model()}, {os.cpu_count()} cores, {jax.device_count()} device)"
     return getattr(dev, "device_kind", dev.platform)
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 @dataclasses.dataclass
