@@ -47,9 +47,10 @@ class ModelConfig:
     # (1 + N tokens) at a time from the carried state; training runs the chunked form over each
     # environment's whole unroll from the state stored at its start.
     temporal: bool = False
-    # Precision of matmuls and convs ("default": the backend's, full float32 here; "bfloat16": one
-    # bf16 tensor-core pass on float32 operands, accumulating in float32). Parameters, activations
-    # and the SSD recurrence stay float32 either way.
+    # Precision of matmuls and convs, as jax.default_matmul_precision: "default" leaves the choice
+    # to the backend (XLA:GPU may use TF32 passes for float32), "float32" forces full precision,
+    # "tensorfloat32" allows TF32; "bfloat16" is JAX's fastest setting (lowered as "default").
+    # Parameters, activations and the SSD recurrence stay float32 either way.
     matmul_precision: str = "default"
 
     def validate(self) -> ModelConfig:
