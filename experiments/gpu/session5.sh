@@ -7,7 +7,7 @@ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/gpu.tx
 F() { grep -v -i -E "warp|^WARNING|absl|^\s*$"; }
 STEPS=${STEPS:-6029312}
 run() { local model=$1 limit=$2 tag=$3
-  timeout $((limit + 90)) python3 -m mjx_quad.train --env thin --model $model --total-steps $STEPS --time-limit $limit \
+  timeout $((limit + 150)) python3 -m mjx_quad.train --env thin --model $model --total-steps $STEPS --time-limit $limit \
     --run-dir /tmp/run_$tag train.log_every=32 train.checkpoint_every=256 train.iterations_per_call=16 2>&1 | F | tee -a $OUT/train.log | tail -6
   python3 -m mjx_quad.checkpoint export /tmp/run_$tag $OUT/run_$tag.tar.gz 2>&1 | F  # policy + metrics, a few MB
   timeout 100 python3 -m mjx_quad.evaluate --checkpoint /tmp/run_$tag --env thin --episodes 64 --json $OUT/eval_${tag}_thin.json 2>&1 | F | tail -7; }
