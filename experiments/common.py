@@ -98,7 +98,10 @@ def learning_curves(run_dir: Path, key: str = "episode/return", smooth: int = 1)
     values = np.asarray([r[key] for r in rows], float).reshape(len(rows), -1)
     episodes = np.asarray([r["episodes"] for r in rows], float).reshape(len(rows), -1)
     if smooth > 1:
-        window = lambda x: np.stack([np.convolve(c, np.ones(smooth))[: len(c)] for c in x.T], 1)  # noqa: E731
+
+        def window(x):  # trailing sum over `smooth` iterations, per seed column
+            return np.stack([np.convolve(c, np.ones(smooth))[: len(c)] for c in x.T], 1)
+
         total, count = window(np.where(episodes > 0, values * episodes, 0.0)), window(episodes)
         return steps, np.where(count > 0, total / np.maximum(count, 1e-9), np.nan)
     return steps, np.where(episodes > 0, values, np.nan)

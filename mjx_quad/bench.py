@@ -53,15 +53,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-baseline", action="store_true", help="skip vmap(mjx.ray) in the depth suite")
     p.add_argument("--no-breakdown", action="store_true", help="train suite: skip the time breakdown")
     p.add_argument("--out", default=None, help="also append the JSON lines to this file")
-    p.add_argument("overrides", nargs="*", help="config overrides section.field=value applied to every run")
+    p.add_argument("overrides", nargs="*",
+                   help="config overrides section.field=value applied to every run; for report, the JSON-lines files")  # fmt: skip
     p.add_argument("--md", default=None, help="report: write the Markdown table to this file")
-    p.add_argument("files", nargs="*", default=[], help=argparse.SUPPRESS)
-    args, rest = p.parse_known_args(argv)
+    args = p.parse_args(argv)
     if args.suite == "report":
         # `bench report FILE.jsonl ... [--md OUT]`: the targets next to saved measurements.
         from mjx_quad import perf
 
-        paths = [*args.overrides, *rest]
+        paths = args.overrides
         missing = [x for x in paths if not os.path.isfile(x)]
         if not paths or missing:
             p.error(f"report needs JSON-lines files written by --out; not found: {missing or '(none given)'}")
@@ -73,8 +73,6 @@ def main(argv: list[str] | None = None) -> int:
                 f.write(f"# Benchmark results\n\nRegenerate: `python -m mjx_quad.bench report {' '.join(paths)} --md {args.md}`\n\n{table}")
             os.replace(tmp, args.md)
         return 0
-    if rest:
-        p.error(f"unrecognized arguments: {' '.join(rest)}")
 
     from mjx_quad import perf
 

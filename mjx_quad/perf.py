@@ -7,6 +7,7 @@ import dataclasses
 import json
 import os
 import platform
+import re
 import statistics
 import time
 from collections.abc import Callable
@@ -360,8 +361,6 @@ TARGETS = (
 
 def _target_rows(rec: dict) -> list[tuple[str, str]]:
     """[(target text, 'met' / 'missed')] of every target that applies to `rec`."""
-    import re
-
     rows = []
     for pattern, field, op, bound, text in TARGETS:
         if not re.search(pattern, rec["name"]) or field not in rec:
@@ -380,7 +379,8 @@ def _target_rows(rec: dict) -> list[tuple[str, str]]:
 
 
 def _token_rows(records: list[dict]) -> list[list[str]]:
-    """SSD-Mamba2 (chunked) vs attention at the largest common token count: memory and time."""
+    """SSD-Mamba2 (chunked) vs attention at every token count >= 1025 both were swept at (same
+    device and date): attention's memory and time over SSD's."""
     sweep = {}
     for r in records:
         if r["name"].startswith("tokens/"):
@@ -401,9 +401,6 @@ def _token_rows(records: list[dict]) -> list[list[str]]:
 
 def report(paths: list[str]) -> str:
     """Markdown table of every record in the JSON-lines files `paths`, with the targets they meet."""
-    import os
-    import re
-
     records = []
     for path in paths:
         fallback = re.match(r"(\d{4}-\d{2}-\d{2})", os.path.basename(path))

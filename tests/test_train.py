@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -134,7 +135,7 @@ def test_first_episodes_are_staggered_over_the_time_limit():
 def _egl_renders() -> bool:
     probe = ("import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\"1\"/></worldbody>"
              "</mujoco>'); mujoco.Renderer(m, 8, 8)")  # fmt: skip
-    env = {**__import__("os").environ, "MUJOCO_GL": "egl"}
+    env = {**os.environ, "MUJOCO_GL": "egl"}
     return subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, timeout=60).returncode == 0
 
 
