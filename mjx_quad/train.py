@@ -13,6 +13,7 @@ TensorBoard event files (<run-dir>/tb) and to <run-dir>/metrics.jsonl.
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import dataclasses
 import functools
 import json
@@ -146,6 +147,18 @@ def _programs(config: RunConfig):
     return make_train_chunk(env, ac, config)
 
 
+def init_and_compile(init, chunk, seed_keys):
+    """(initial state, compiled chunk). The chunk is lowered from init's abstract output and
+    compiled on a second thread while init compiles and runs: XLA releases the GIL while it
+    compiles, so a cold start costs the longer of the two instead of their sum."""
+    import jax
+
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        future = pool.submit(lambda: chunk.lower(jax.eval_shape(init, seed_keys)).compile())
+        state = init(seed_keys)
+        return state, future.result()
+
+
 def train(config: RunConfig, run_dir: Path, resume: bool = False, time_limit: float | None = None) -> int:
     import jax
     from tensorboardX import SummaryWriter
@@ -164,11 +177,14 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False, time_limit: fl
           f"device {jax.devices()[0].device_kind}, run dir {run_dir}", flush=True)  # fmt: skip
 
     t0 = time.perf_counter()
-    state = init(seed_keys)
+    if config in _COMPILED:
+        state, compiled = init(seed_keys), _COMPILED[config]
+    else:
+        state, compiled = init_and_compile(init, chunk, seed_keys)
+        _COMPILED[config] = compiled
     if resume and mngr.latest_step() is not None:
         state, step = checkpoint.restore_state(run_dir, state, config)
         print(f"resumed from checkpoint at {step:,} env steps", flush=True)
-    compiled = _COMPILED.get(config) or _COMPILED.setdefault(config, chunk.lower(state).compile())
     compile_s = time.perf_counter() - t0
     print(f"compiled in {compile_s:.1f} s (init + training step)", flush=True)
 

@@ -5,13 +5,14 @@ import functools
 import math
 import re
 
+import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from mjx_quad.models import BACKBONES, ModelConfig, make_policy
-from mjx_quad.models.encoders import cnn_token_grid
+from mjx_quad.models.encoders import ValidConv, cnn_token_grid
 
 SMOKE_CNN = ((16, 4, 2), (32, 3, 2))  # 16 -> 7 -> 3: 9 tokens
 SIZES = {
@@ -155,6 +156,63 @@ def test_matmul_precision_reaches_every_matmul_and_conv_forward_and_backward(pre
     assert len(precisions) > 20 and seen == {hlo}  # convs, Dense layers, Mamba2 projections, SSD einsums
     with pytest.raises(ValueError, match="unknown matmul_precision 'fp8'; valid: default, float32, tensorfloat32, bfloat16"):
         ModelConfig(matmul_precision="fp8").validate()
+
+
+@pytest.mark.parametrize("backbone", BACKBONES)
+def test_bfloat16_compute_tracks_float32_with_float32_parameters(backbone):
+    # Same parameters, bf16 activations: outputs within bf16's ~3 significant digits of the fp32
+    # network (at full fp32 matmul precision, the reference), gradients and parameters fp32, and
+    # the big matmuls and convs of the lowered gradient really run in bf16.
+    shapes = (10, (4, 16, 16), 3)
+    f32 = make_policy(ModelConfig(backbone=backbone, cnn_layers=SMOKE_CNN), *shapes)
+    bf16 = make_policy(ModelConfig(backbone=backbone, cnn_layers=SMOKE_CNN, compute_dtype="bfloat16"), *shapes)
+    params = f32.init(jax.random.key(0))
+    assert jax.tree.map(jnp.shape, bf16.init(jax.random.key(0))) == jax.tree.map(jnp.shape, params)
+    obs = random_obs(jax.random.key(1), 8, 10, (4, 16, 16))
+    with jax.default_matmul_precision("float32"):
+        mean, _ = f32.policy_apply(params, obs)
+        value = f32.value_apply(params, obs)
+    mean16, log_std16 = bf16.policy_apply(params, obs)
+    value16 = bf16.value_apply(params, obs)
+    assert mean16.dtype == value16.dtype == log_std16.dtype == jnp.float32
+    scale = lambda x: float(jnp.max(jnp.abs(x)))  # noqa: E731
+    assert scale(mean16 - mean) < 0.05 * scale(mean) and scale(value16 - value) < 0.05 * scale(value)
+
+    def loss(p):
+        return jnp.sum(bf16.policy_apply(p, obs)[0]) + jnp.sum(bf16.value_apply(p, obs))
+
+    grads = jax.jit(jax.grad(loss))(params)
+    assert all(g.dtype == jnp.float32 and bool(jnp.all(jnp.isfinite(g))) for g in jax.tree.leaves(grads))
+    text = jax.jit(jax.grad(loss)).lower(params).as_text()
+    lines = [line for line in text.splitlines() if re.search(r"= stablehlo\.(dot_general|convolution)", line)]
+    bf16_ops = [line for line in lines if line.rstrip().endswith("xbf16>")]
+    # fp32 stay only the SSD core's batched einsums and the two output layers (out size 3 or 1).
+    others = [line for line in lines if line not in bf16_ops]
+    assert len(bf16_ops) >= 10
+    assert all("batching_dims" in line or re.search(r"tensor<\d+x[13]xf32>", line) for line in others), others
+    with pytest.raises(ValueError, match="unknown compute_dtype 'float16'; valid: float32, bfloat16"):
+        ModelConfig(compute_dtype="float16").validate()
+
+
+@pytest.mark.parametrize("image, layer", [((64, 64), (32, 8, 4)), ((15, 15), (64, 4, 2)), ((15, 13), (8, 3, 2)), ((6, 6), (64, 3, 1))])
+def test_valid_conv_matches_flax_conv(image, layer):
+    # Space-to-depth for kernels that are a multiple of the stride, the plain conv otherwise: both
+    # must equal flax's nn.Conv with the same parameters, and a hand sum for one output pixel.
+    features, kernel, stride = layer
+    x = jax.random.normal(jax.random.PRNGKey(0), (3, *image, 5))
+    reference = nn.Conv(features, (kernel, kernel), (stride, stride), padding="VALID")
+    params = reference.init(jax.random.PRNGKey(1), x)
+    params = jax.tree.map(lambda p: p + 0.1, params)  # a non-zero bias
+    ours = ValidConv(features, kernel, stride)
+    assert jax.tree.map(jnp.shape, ours.init(jax.random.PRNGKey(1), x)) == jax.tree.map(jnp.shape, params)
+    with jax.default_matmul_precision("float32"):
+        expected, got = reference.apply(params, x), ours.apply(params, x)
+    assert got.shape == expected.shape
+    np.testing.assert_allclose(got, expected, atol=1e-4, rtol=1e-4)
+    w, b = params["params"]["kernel"], params["params"]["bias"]
+    i, j = got.shape[1] - 1, got.shape[2] - 1
+    patch = x[1, i * stride : i * stride + kernel, j * stride : j * stride + kernel]
+    np.testing.assert_allclose(got[1, i, j], np.einsum("uvc,uvcf->f", patch, w) + b, atol=1e-4, rtol=1e-4)
 
 
 def test_cnn_token_grids():

@@ -9,6 +9,7 @@ BACKBONES = ("ssd_mamba2", "transformer", "transformer_vision", "mamba2_vision",
 SCAN_IMPLS = ("chunked", "scan")
 # jax.default_matmul_precision values: precision of every matmul and conv in both networks.
 MATMUL_PRECISIONS = ("default", "float32", "tensorfloat32", "bfloat16")
+COMPUTE_DTYPES = ("float32", "bfloat16")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,6 +53,11 @@ class ModelConfig:
     # "tensorfloat32" allows TF32; "bfloat16" is JAX's fastest setting (lowered as "default").
     # Parameters, activations and the SSD recurrence stay float32 either way.
     matmul_precision: str = "default"
+    # Dtype of activations in the encoders, fusion layers and hidden head layers: "bfloat16" halves
+    # the bytes the update moves (it is memory-bound, see experiments/results/bench). Parameters,
+    # optimiser state, LayerNorm/RMSNorm statistics, Mamba2 step sizes and SSD recurrence, and the
+    # output layers (action mean, value) stay float32.
+    compute_dtype: str = "float32"
 
     def validate(self) -> ModelConfig:
         """Raises ValueError (one line naming the field) on an invalid config; returns self."""
@@ -61,6 +67,8 @@ class ModelConfig:
             raise ValueError(
                 f"unknown matmul_precision {self.matmul_precision!r}; valid: {', '.join(MATMUL_PRECISIONS)}"
             )
+        if self.compute_dtype not in COMPUTE_DTYPES:
+            raise ValueError(f"unknown compute_dtype {self.compute_dtype!r}; valid: {', '.join(COMPUTE_DTYPES)}")
         if self.scan_impl not in SCAN_IMPLS:
             raise ValueError(f"unknown scan_impl {self.scan_impl!r}; valid: {', '.join(SCAN_IMPLS)}")
         positive = dict(

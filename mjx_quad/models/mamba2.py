@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import flax.linen as nn
 import jax
@@ -63,58 +63,62 @@ class Mamba2Params(NamedTuple):
     out_proj: jax.Array
 
 
-def _project(p: Mamba2Params, u: jax.Array, d_state: int) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """u (..., d_model) -> z (..., d_inner), xBC (..., conv_dim), dt_raw (..., H)."""
+def _project(p: Mamba2Params, u: jax.Array, d_state: int, dtype) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """u (..., d_model) -> z (..., d_inner), xBC (..., conv_dim), dt_raw (..., H), in dtype."""
     d_inner = p.norm_scale.shape[0]
-    return jnp.split(u @ p.in_proj, [d_inner, 2 * d_inner + 2 * d_state], axis=-1)
+    return jnp.split(u.astype(dtype) @ p.in_proj.astype(dtype), [d_inner, 2 * d_inner + 2 * d_state], axis=-1)
 
 
 def _selective_inputs(p: Mamba2Params, xbc: jax.Array, dt_raw: jax.Array, head_dim: int, d_state: int):
     """Conv output xBC (..., conv_dim), dt_raw (..., H) -> x (..., H, P), dt (..., H), B, C (..., N)."""
     d_inner = p.norm_scale.shape[0]
     x, B, C = jnp.split(jax.nn.silu(xbc), [d_inner, d_inner + d_state], axis=-1)
-    dt = jax.nn.softplus(dt_raw + p.dt_bias)
+    dt = jax.nn.softplus(dt_raw.astype(jnp.float32) + p.dt_bias)  # step sizes stay float32
     return x.reshape(*x.shape[:-1], d_inner // head_dim, head_dim), dt, B, C
 
 
 def _gated_output(p: Mamba2Params, y: jax.Array, x: jax.Array, z: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """SSD output y (..., H, P) + D x -> RMSNorm(y * silu(z)) -> out_proj: ((..., d_model), gate)."""
+    """SSD output y (..., H, P) + D x -> RMSNorm(y * silu(z)) -> out_proj: ((..., d_model), gate).
+    The sum and the norm are float32; out_proj runs in z's dtype."""
     y = y + p.D[:, None] * x
     gate = jax.nn.silu(z)
     y = y.reshape(*y.shape[:-2], -1) * gate
     y = y * jax.lax.rsqrt(jnp.mean(jnp.square(y), axis=-1, keepdims=True) + 1e-5) * p.norm_scale
-    return y @ p.out_proj, gate
+    return y.astype(z.dtype) @ p.out_proj.astype(z.dtype), gate
 
 
 # Jitted on their own so that eager use (Flax init outside jit, notebooks) compiles one program
 # instead of dispatching dozens of small ops; under an outer jit they are inlined.
-@functools.partial(jax.jit, static_argnames=("head_dim", "d_state", "scan_impl", "chunk_size"))
+@functools.partial(jax.jit, static_argnames=("head_dim", "d_state", "scan_impl", "chunk_size", "dtype"))
 def mamba2_forward(
     p: Mamba2Params, u: jax.Array, head_dim: int, d_state: int, scan_impl: str, chunk_size: int,
-    cache: Mamba2Cache | None = None, reset: jax.Array | None = None,
+    cache: Mamba2Cache | None = None, reset: jax.Array | None = None, dtype=jnp.float32,
 ) -> tuple[jax.Array, dict[str, jax.Array], Mamba2Cache]:  # fmt: skip
     """u (batch, L, d_model) -> (out (batch, L, d_model), {dt (batch, L, H), B, C (batch, L, N),
     gate (batch, L, d_inner)}, final cache).
 
     cache: state left by the previous tokens (None = zeros, a fresh sequence). reset (batch, L)
     bool: a new sequence starts at that token; neither the conv nor the SSD state carries across it.
+    dtype: of the projections, the conv and the output; dt, the SSD recurrence and the norm are
+    float32 either way.
     """
-    z, xbc, dt_raw = _project(p, u, d_state)
+    z, xbc, dt_raw = _project(p, u, d_state, dtype)
+    conv_weight, conv_bias = p.conv_weight.astype(dtype), p.conv_bias.astype(dtype)
     d_conv, L = p.conv_weight.shape[0], u.shape[1]
     batch, conv_dim = xbc.shape[0], xbc.shape[-1]
     history = cache.conv_state if cache is not None else jnp.zeros((batch, d_conv - 1, conv_dim), xbc.dtype)
     padded = jnp.concatenate([history, xbc], axis=1)  # (batch, d_conv - 1 + L, conv_dim)
     if reset is None:
         # Causal depthwise conv: token t sees inputs t - d_conv + 1 .. t (the cache before the start).
-        conv = sum(padded[:, k : k + L] * p.conv_weight[k] for k in range(d_conv))
+        conv = sum(padded[:, k : k + L] * conv_weight[k] for k in range(d_conv))
     else:
         # Segment ids: a token only sees inputs of its own sequence (history belongs to segment 0).
         segment = jnp.concatenate([jnp.zeros((batch, d_conv - 1), jnp.int32), jnp.cumsum(reset, axis=1, dtype=jnp.int32)], 1)
         conv = sum(
-            padded[:, k : k + L] * p.conv_weight[k] * (segment[:, k : k + L] == segment[:, d_conv - 1 :])[..., None]
+            padded[:, k : k + L] * conv_weight[k] * (segment[:, k : k + L] == segment[:, d_conv - 1 :])[..., None]
             for k in range(d_conv)
         )
-    x, dt, B, C = _selective_inputs(p, conv + p.conv_bias, dt_raw, head_dim, d_state)
+    x, dt, B, C = _selective_inputs(p, (conv + conv_bias).astype(dtype), dt_raw, head_dim, d_state)
     ssd = functools.partial(ssd_chunked, chunk_size=chunk_size) if scan_impl == "chunked" else ssd_scan
     A = -jnp.exp(p.A_log)
 
@@ -132,14 +136,14 @@ def mamba2_forward(
     return out, {"dt": dt, "B": B, "C": C, "gate": gate}, Mamba2Cache(conv_state=tail, ssm_state=final_state)
 
 
-@functools.partial(jax.jit, static_argnames=("head_dim", "d_state"))
+@functools.partial(jax.jit, static_argnames=("head_dim", "d_state", "dtype"))
 def mamba2_step(
-    p: Mamba2Params, u: jax.Array, cache: Mamba2Cache, head_dim: int, d_state: int
+    p: Mamba2Params, u: jax.Array, cache: Mamba2Cache, head_dim: int, d_state: int, dtype=jnp.float32
 ) -> tuple[jax.Array, Mamba2Cache]:
     """One token u (batch, d_model) -> (out (batch, d_model), new cache)."""
-    z, xbc, dt_raw = _project(p, u, d_state)
-    window = jnp.concatenate([cache.conv_state, xbc[:, None]], axis=1)  # (batch, d_conv, conv_dim)
-    xbc = jnp.einsum("bkc,kc->bc", window, p.conv_weight) + p.conv_bias
+    z, xbc, dt_raw = _project(p, u, d_state, dtype)
+    window = jnp.concatenate([cache.conv_state, xbc[:, None].astype(cache.conv_state.dtype)], axis=1)  # (batch, d_conv, conv_dim)
+    xbc = (jnp.einsum("bkc,kc->bc", window.astype(dtype), p.conv_weight.astype(dtype)) + p.conv_bias.astype(dtype))
     x, dt, B, C = _selective_inputs(p, xbc, dt_raw, head_dim, d_state)
     step = jax.vmap(ssd_step, in_axes=(0, 0, 0, None, 0, 0))
     y, ssm_state = step(cache.ssm_state, x, dt, -jnp.exp(p.A_log), B, C)
@@ -169,6 +173,7 @@ class Mamba2(nn.Module):
     d_conv: int = 4
     chunk_size: int = 64
     scan_impl: str = "chunked"
+    dtype: Any = jnp.float32  # computation dtype of projections and conv (see mamba2_forward)
 
     @property
     def d_inner(self) -> int:
@@ -208,7 +213,7 @@ class Mamba2(nn.Module):
         if u.ndim != 3 or u.shape[-1] != self.d_model:
             raise ValueError(f"Mamba2 input must be (batch, L, d_model={self.d_model}); got {u.shape}")
         out, intermediates, _ = mamba2_forward(
-            self.weights, u.astype(jnp.float32), self.head_dim, self.d_state, self.scan_impl, self.chunk_size
+            self.weights, u, self.head_dim, self.d_state, self.scan_impl, self.chunk_size, dtype=self.dtype
         )
         for name, value in intermediates.items():
             self.sow("intermediates", name, value)
@@ -220,9 +225,8 @@ class Mamba2(nn.Module):
         """Tokens u (batch, L, d_model) continuing from `cache`, with optional per-token resets
         (batch, L) -> (output (batch, L, d_model), cache after the last token)."""
         out, intermediates, cache = mamba2_forward(
-            self.weights, u.astype(jnp.float32), self.head_dim, self.d_state, self.scan_impl, self.chunk_size,
-            cache, reset,
-        )  # fmt: skip
+            self.weights, u, self.head_dim, self.d_state, self.scan_impl, self.chunk_size, cache, reset, self.dtype
+        )
         for name, value in intermediates.items():
             self.sow("intermediates", name, value)
         return out, cache
@@ -238,4 +242,4 @@ class Mamba2(nn.Module):
         """One token: u (batch, d_model), cache -> (output (batch, d_model), new cache)."""
         if u.ndim != 2 or u.shape[-1] != self.d_model:
             raise ValueError(f"Mamba2.step input must be (batch, d_model={self.d_model}); got {u.shape}")
-        return mamba2_step(self.weights, u.astype(jnp.float32), cache, self.head_dim, self.d_state)
+        return mamba2_step(self.weights, u, cache, self.head_dim, self.d_state, self.dtype)

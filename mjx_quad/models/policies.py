@@ -51,6 +51,7 @@ class Mamba2FusionLayer(nn.Module):
     @nn.compact
     def __call__(self, tokens: jax.Array, cache: Mamba2Cache | None = None, reset: jax.Array | None = None):
         c = self.config
+        dtype = jnp.dtype(c.compute_dtype)
         mixer = Mamba2(
             d_model=tokens.shape[-1],
             d_state=c.d_state,
@@ -59,9 +60,10 @@ class Mamba2FusionLayer(nn.Module):
             d_conv=c.d_conv,
             chunk_size=c.chunk_size,
             scan_impl=c.scan_impl,
+            dtype=dtype,
             name="mixer",
         )
-        norm = nn.LayerNorm(epsilon=LAYER_NORM_EPS, name="norm")
+        norm = nn.LayerNorm(epsilon=LAYER_NORM_EPS, dtype=dtype, name="norm")
         if cache is None:
             return norm(mixer(tokens) + tokens)
         mixed, cache = mixer.continue_sequence(tokens, cache, reset)
@@ -84,12 +86,13 @@ class BackboneNetwork(nn.Module):
         c = self.config
         if carry is not None:
             return self._temporal(obs, carry, start)
+        dtype = jnp.dtype(c.compute_dtype)
         if c.backbone == "proprio_only":
-            features = ProprioEncoder(c.proprio_hidden, None, name="proprio")(obs["proprio"])
+            features = ProprioEncoder(c.proprio_hidden, None, dtype, name="proprio")(obs["proprio"])
         else:
-            tokens = DepthPatchifier(c.cnn_layers, c.token_width, name="depth")(obs["depth"])  # (B, N, d)
+            tokens = DepthPatchifier(c.cnn_layers, c.token_width, dtype, name="depth")(obs["depth"])  # (B, N, d)
             if uses_proprio(c.backbone):
-                proprio_token = ProprioEncoder(c.proprio_hidden, c.token_width, name="proprio")(
+                proprio_token = ProprioEncoder(c.proprio_hidden, c.token_width, dtype, name="proprio")(
                     obs["proprio"]
                 )
                 tokens = jnp.concatenate([proprio_token[:, None], tokens], axis=1)  # (B, 1 + N, d)
@@ -97,19 +100,20 @@ class BackboneNetwork(nn.Module):
                 if c.backbone in MAMBA_BACKBONES:
                     tokens = Mamba2FusionLayer(c, name=f"fusion_{index}")(tokens)
                 else:
-                    tokens = TransformerLayer(c.num_heads, c.mlp_dim, name=f"fusion_{index}")(tokens)
+                    tokens = TransformerLayer(c.num_heads, c.mlp_dim, dtype, name=f"fusion_{index}")(tokens)
             if uses_proprio(c.backbone):
                 features = jnp.concatenate([tokens[:, 0], tokens[:, 1:].mean(axis=1)], axis=-1)  # (B, 2d)
             else:
                 features = tokens.mean(axis=1)  # (B, d)
-        return Head(c.head_hidden, self.output_size, self.final_scale, name="head")(features)
+        return Head(c.head_hidden, self.output_size, self.final_scale, dtype, name="head")(features)
 
     def _temporal(self, obs: Obs, carry: tuple, start: jax.Array):
         c = self.config
         b, t = obs["proprio"].shape[:2]
+        dtype = jnp.dtype(c.compute_dtype)
         flat = {k: v.reshape((b * t,) + v.shape[2:]) for k, v in obs.items()}
-        tokens = DepthPatchifier(c.cnn_layers, c.token_width, name="depth")(flat["depth"])
-        proprio_token = ProprioEncoder(c.proprio_hidden, c.token_width, name="proprio")(flat["proprio"])
+        tokens = DepthPatchifier(c.cnn_layers, c.token_width, dtype, name="depth")(flat["depth"])
+        proprio_token = ProprioEncoder(c.proprio_hidden, c.token_width, dtype, name="proprio")(flat["proprio"])
         tokens = jnp.concatenate([proprio_token[:, None], tokens], axis=1)  # (B T, 1 + N, d)
         n = tokens.shape[1]
         tokens = tokens.reshape(b, t * n, -1)  # one sequence per environment across its T steps
@@ -120,7 +124,7 @@ class BackboneNetwork(nn.Module):
             new_carry.append(layer_cache)
         tokens = tokens.reshape(b * t, n, -1)
         features = jnp.concatenate([tokens[:, 0], tokens[:, 1:].mean(axis=1)], axis=-1)
-        out = Head(c.head_hidden, self.output_size, self.final_scale, name="head")(features)
+        out = Head(c.head_hidden, self.output_size, self.final_scale, dtype, name="head")(features)
         return out.reshape(b, t, -1), tuple(new_carry)
 
 
@@ -246,7 +250,9 @@ def make_policy(
         _, state = policy.apply({"params": params["policy"]}, check(obs), mutable=["intermediates"])
         sown = state.get("intermediates", {}).get("network", {})
         return {
-            f"layer_{index}": {name: values[0] for name, values in sown[f"fusion_{index}"]["mixer"].items()}
+            f"layer_{index}": {
+                name: values[0].astype(jnp.float32) for name, values in sown[f"fusion_{index}"]["mixer"].items()
+            }
             for index in range(config.num_layers)
             if f"fusion_{index}" in sown
         }

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import flax.linen as nn
 import jax
+import jax.numpy as jnp
 
 # PyTorch's LayerNorm epsilon, as the reference code; Flax's default is 1e-6.
 LAYER_NORM_EPS = 1e-5
@@ -17,6 +20,7 @@ class TransformerLayer(nn.Module):
 
     num_heads: int
     mlp_dim: int
+    dtype: Any = jnp.float32  # computation dtype; LayerNorm statistics are float32 either way
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
@@ -25,8 +29,9 @@ class TransformerLayer(nn.Module):
         width = x.shape[-1]
         if width % self.num_heads:
             raise ValueError(f"num_heads {self.num_heads} must divide the token width {width}")
-        attended = nn.MultiHeadDotProductAttention(num_heads=self.num_heads, name="attention")(x, x)
-        x = nn.LayerNorm(epsilon=LAYER_NORM_EPS, name="norm_attention")(x + attended)
-        hidden = nn.relu(nn.Dense(self.mlp_dim, name="mlp_in")(x))
-        x = nn.LayerNorm(epsilon=LAYER_NORM_EPS, name="norm_mlp")(x + nn.Dense(width, name="mlp_out")(hidden))
+        d = self.dtype
+        attended = nn.MultiHeadDotProductAttention(num_heads=self.num_heads, dtype=d, name="attention")(x, x)
+        x = nn.LayerNorm(epsilon=LAYER_NORM_EPS, dtype=d, name="norm_attention")(x + attended)
+        hidden = nn.relu(nn.Dense(self.mlp_dim, dtype=d, name="mlp_in")(x))
+        x = nn.LayerNorm(epsilon=LAYER_NORM_EPS, dtype=d, name="norm_mlp")(x + nn.Dense(width, dtype=d, name="mlp_out")(hidden))
         return x
