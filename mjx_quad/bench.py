@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("overrides", nargs="*",
                    help="config overrides section.field=value applied to every run; for report, the JSON-lines files")  # fmt: skip
     p.add_argument("--md", default=None, help="report: write the Markdown table to this file")
-    args = p.parse_args(argv)
+    args = p.parse_intermixed_args(argv)  # key=value overrides may follow options
     if args.suite == "report":
         # `bench report FILE.jsonl ... [--md OUT]`: the targets next to saved measurements.
         from mjx_quad import perf
@@ -76,6 +76,10 @@ def main(argv: list[str] | None = None) -> int:
 
     from mjx_quad import perf
 
+    try:  # a bad override fails now, in one line, not after minutes of other measurements
+        perf.run_config("thin", list(args.overrides))
+    except ValueError as err:
+        p.error(str(err))
     quick = args.quick
     small = ["env.depth.height=16", "env.depth.width=16", "env.scene.num_obstacles=12",
              "env.scene.num_goals=12", "env.depth.max_boxes=8", "env.depth.max_spheres=8"]  # fmt: skip

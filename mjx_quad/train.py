@@ -78,7 +78,7 @@ def resolve_config(args: argparse.Namespace) -> RunConfig:
 
 def main(argv: list[str] | None = None) -> int:
     apply_default_xla_flags()
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_intermixed_args(argv)  # key=value overrides may sit between options
     try:
         config = resolve_config(args)
     except ValueError as e:

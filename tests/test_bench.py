@@ -34,6 +34,9 @@ def test_depth_suite_pairs_ours_with_mjx_ray_and_report_rates_them(tmp_path):
     assert not list(tmp_path.glob("*.partial"))
     missing = _bench("report", str(tmp_path / "nope.jsonl"), cwd=tmp_path)
     assert missing.returncode == 2 and "not found" in missing.stderr.strip().splitlines()[-1]
+    # An override after the options reaches the config (not argparse), and a bad one is one line.
+    bad = _bench("depth", "--quick", "--scenes", "thin", "env.depth.nope=1", cwd=tmp_path)
+    assert bad.returncode == 2 and "unknown config field 'env.depth.nope'" in bad.stderr.strip().splitlines()[-1]
 
 
 def test_report_applies_each_target_and_its_bound():
