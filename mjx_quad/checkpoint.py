@@ -151,29 +151,34 @@ def load_policy(path: str | Path, seed_index: int = 0, deterministic: bool = Tru
     `act(obs)` takes {"proprio": (B, 93) raw, "depth": (B, F, H, W)} (plus an rng key as second
     argument when deterministic=False) and returns actions (B, 12) clipped to [-1, 1].
     """
+    from mjx_quad.envs.robot import PROPRIO_SIZE
     from mjx_quad.models.policies import make_policy
 
     mngr, step, meta = _open(Path(path))
     try:
-        restored = mngr.restore(
-            step, args=ocp.args.Composite(policy=ocp.args.StandardRestore(), config=ocp.args.JsonRestore())
-        )
-        config = from_dict(RunConfig, restored["config"])
-    except CheckpointError:
-        raise
+        config = from_dict(RunConfig, mngr.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))["config"])
     except Exception as e:
-        raise CheckpointError(f"checkpoint {path} step {step} is unreadable ({type(e).__name__}: {e})") from None
+        raise CheckpointError(f"checkpoint {path} step {step} has no readable config ({type(e).__name__}: {e})") from None
     num_seeds = meta.get("num_seeds", 1)
     if not 0 <= seed_index < num_seeds:
         raise CheckpointError(f"seed_index={seed_index} out of range; checkpoint holds {num_seeds} seed(s)")
-    payload = jax.tree.map(lambda x: jnp.asarray(x)[seed_index], restored["policy"])
     d = config.env.depth
-    ac = make_policy(config.model, payload["obs_mean"].shape[-1], (d.frames, d.height, d.width), 12)
-    template = jax.eval_shape(ac.init, jax.random.PRNGKey(0))
-    if jax.tree.structure(template) != jax.tree.structure(payload["params"]) or any(
-        a.shape != b.shape for a, b in zip(jax.tree.leaves(template), jax.tree.leaves(payload["params"]))
-    ):
-        raise CheckpointError(f"checkpoint {path}: parameters do not match model {config.model.backbone!r}")
+    ac = make_policy(config.model, PROPRIO_SIZE, (d.frames, d.height, d.width), 12)
+    # Restore onto this process's default device: a checkpoint written on a GPU (or several) then
+    # loads on a laptop's CPU, whose device topology orbax would otherwise refuse as a mismatch.
+    device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+    seeded = lambda x: jax.ShapeDtypeStruct((num_seeds, *x.shape), x.dtype, sharding=device)  # noqa: E731
+    stats = jax.ShapeDtypeStruct((PROPRIO_SIZE,), jnp.float32)
+    template = {"params": jax.tree.map(seeded, jax.eval_shape(ac.init, jax.random.PRNGKey(0))),
+                "obs_mean": seeded(stats), "obs_std": seeded(stats)}  # fmt: skip
+    try:
+        restored = mngr.restore(step, args=ocp.args.Composite(policy=ocp.args.StandardRestore(template)))
+    except Exception as e:
+        raise CheckpointError(
+            f"checkpoint {path} step {step}: its policy does not match model {config.model.backbone!r} "
+            f"({type(e).__name__}: {str(e)[:200]})"
+        ) from None
+    payload = jax.tree.map(lambda x: jnp.asarray(x)[seed_index], restored["policy"])
     params = payload["params"]
     normalizer = {"mean": payload["obs_mean"], "std": payload["obs_std"]}
     clip = config.ppo.obs_clip if config.ppo.normalize_observations else None

@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tarfile
 from pathlib import Path
 
 import jax
@@ -103,6 +104,22 @@ def test_load_policy_acts_and_rejects_bad_paths(finished_run, tmp_path):
             f.write_text("not json")
     with pytest.raises(checkpoint.CheckpointError, match="unreadable|not an mjx_quad"):
         checkpoint.load_policy(damaged)
+
+
+def test_policy_trained_on_a_gpu_loads_and_acts_on_the_cpu(tmp_path):
+    # A real export of an H100 run (experiments/results/thin_training_10m): orbax records the
+    # device topology it was saved from, and load_policy must restore onto this process's CPU.
+    archive = Path(__file__).parents[1] / "experiments/results/thin_training_10m/ssd_mamba2_policy.tar.gz"
+    with tarfile.open(archive) as tar:
+        tar.extractall(tmp_path, filter="data")
+    policy = checkpoint.load_policy(tmp_path)
+    assert policy.step == 9_961_472 and policy.config.model.backbone == "ssd_mamba2"
+    assert all(x.devices() == {jax.devices("cpu")[0]} for x in jax.tree.leaves(policy.params))
+    rng = np.random.default_rng(0)
+    obs = {"proprio": rng.normal(size=(4, 93)).astype(np.float32), "depth": rng.uniform(0, 1, (4, 4, 64, 64)).astype(np.float32)}
+    action = np.asarray(policy.act(obs))
+    assert action.shape == (4, 12) and np.all(np.isfinite(action)) and np.all(np.abs(action) <= 1)
+    assert np.std(action, axis=0).max() > 1e-3  # a trained policy reacts to its observations
 
 
 def test_metrics_and_config_are_written(finished_run):
