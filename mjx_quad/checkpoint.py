@@ -1,10 +1,13 @@
 """Orbax checkpoints of training runs, and `load_policy` for evaluation and deployment.
 
 A run directory holds `config.json` (the resolved RunConfig) and `checkpoints/<step>/`, each with
-  state   the whole TrainState (parameters, optimiser, normaliser, environments, RNG, step counts),
-          so `--resume` continues where the run stopped;
-  policy  parameters and observation statistics alone, what inference needs;
-  meta    format tag, backbone, env, step: how a foreign or mismatched checkpoint is recognised.
+  state    the whole TrainState (parameters, optimiser, normaliser, environments, RNG, step counts),
+           so `--resume` continues where the run stopped;
+  learner  the rest of the state but the environments and the parameters (those are in policy):
+           what `export` keeps beside policy, so `--resume` on an unpacked export continues the
+           optimisation on another machine, with freshly reset environments;
+  policy   parameters and observation statistics alone, what inference needs;
+  meta     format tag, backbone, env, step: how a foreign or mismatched checkpoint is recognised.
 Orbax writes each step into a temporary directory and renames it when complete, so a run killed
 mid-write leaves the previous checkpoint as the latest one.
 """
@@ -60,6 +63,12 @@ def policy_payload(state) -> dict:
     return {"params": state.params, "obs_mean": state.normalizer.mean, "obs_std": state.normalizer.std}
 
 
+def learner_payload(state):
+    """The TrainState without its environments (and recurrent per-environment carry), and without
+    the parameters, which the policy item already holds: an export stays ~3x the policy's size."""
+    return state._replace(params=None, env_state=None, agent=None)
+
+
 def _strip_empty(tree):
     """Orbax cannot store zero-size arrays (MJX data has a few, e.g. `act` for a model without
     activations): they become None in the checkpoint and come back from the live state on restore."""
@@ -77,7 +86,8 @@ def save(mngr: ocp.CheckpointManager, state, config: RunConfig) -> int:
     mngr.save(
         step,
         args=ocp.args.Composite(
-            state=ocp.args.StandardSave(_strip_empty(state)), policy=ocp.args.StandardSave(policy_payload(state)),
+            state=ocp.args.StandardSave(_strip_empty(state)), learner=ocp.args.StandardSave(learner_payload(state)),
+            policy=ocp.args.StandardSave(policy_payload(state)),
             meta=ocp.args.JsonSave(meta), config=ocp.args.JsonSave(to_dict(config)),
         ),  # fmt: skip
         force=True,
@@ -116,20 +126,33 @@ def _open(path: Path) -> tuple[ocp.CheckpointManager, int, dict]:
 
 
 def restore_state(run_dir: Path, live_state, config: RunConfig):
-    """The latest TrainState of `run_dir`, checked against the run's `config`; `live_state` is a
-    freshly initialised state of the same run (its structure, shapes and zero-size leaves)."""
+    """(TrainState, step, whole) from the latest checkpoint of `run_dir`, checked against the run's
+    `config`; `live_state` is a freshly initialised state of the same run (its structure, shapes,
+    zero-size leaves and device placement). whole is False when the checkpoint holds only the
+    learner (an unpacked export): the environments are then live_state's fresh ones."""
     mngr, step, meta = _open(run_dir)
     if meta["backbone"] != config.model.backbone or meta["env"] != config.env.scene_name:
         raise CheckpointError(
             f"checkpoint {run_dir} is of model {meta['backbone']!r} on env {meta['env']!r}, "
             f"not {config.model.backbone!r} on {config.env.scene_name!r}"
         )
+    items = {p.name for p in (Path(mngr.directory) / str(step)).iterdir()}
+    whole = "state" in items
+    if not whole and "learner" not in items:
+        raise CheckpointError(f"checkpoint {run_dir} step {step} holds a policy only (an export from before "
+                              f"learner items existed): it can be evaluated, not resumed")  # fmt: skip
     try:
-        abstract = _strip_empty(jax.tree.map(ocp.utils.to_shape_dtype_struct, live_state))
-        restored = mngr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract)))
+        if whole:
+            abstract = _strip_empty(jax.tree.map(ocp.utils.to_shape_dtype_struct, live_state))
+            restored = mngr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract)))
+            return _refill_empty(live_state, restored["state"]), step, True
+        abstract = {name: jax.tree.map(ocp.utils.to_shape_dtype_struct, payload(live_state))
+                    for name, payload in (("learner", learner_payload), ("policy", policy_payload))}  # fmt: skip
+        restored = mngr.restore(step, args=ocp.args.Composite(**{k: ocp.args.StandardRestore(v) for k, v in abstract.items()}))
     except Exception as e:
         raise CheckpointError(f"checkpoint {run_dir} step {step} does not fit this run ({type(e).__name__}: {e})") from None
-    return _refill_empty(live_state, restored["state"]), step
+    learner = restored["learner"]._replace(params=restored["policy"]["params"])
+    return learner._replace(env_state=live_state.env_state, agent=live_state.agent), step, False
 
 
 class LoadedPolicy(NamedTuple):
@@ -216,10 +239,11 @@ RUN_FILES = (CONFIG_FILE, "metrics.jsonl", "summary.json")
 
 
 def export_policy(path: str | Path, out: str | Path) -> Path:
-    """Writes `out` (.tar.gz): a run directory holding only what `load_policy` and `evaluate` need
-    from `path`'s latest (or given) checkpoint step - its policy, meta and config items - plus the
-    run's config, metrics and summary. A few MB instead of the whole training state (environments
-    included: ~0.5 GB at 2,048 envs). Written to a temporary file, then renamed."""
+    """Writes `out` (.tar.gz): a run directory holding `path`'s latest (or given) checkpoint step
+    without its environments - the policy, learner, meta and config items - plus the run's config,
+    metrics and summary. A few MB instead of the whole training state (~0.5 GB at 2,048 envs).
+    Unpacked, it serves `load_policy` and `evaluate`, and `train --resume` continues the run from it
+    with fresh environments. Written to a temporary file, then renamed."""
     import tarfile
 
     out = Path(out)

@@ -4,6 +4,7 @@
     python -m mjx_quad.train --env thin --model transformer --num-seeds 10
     python -m mjx_quad.train --preset smoke --env rugged        # tiny CPU run
     python -m mjx_quad.train --run-dir runs/x --resume          # continue a stopped run
+    python -m mjx_quad.train --run-dir unpacked_export --resume # ... or an exported one, elsewhere
 
 Any config field can be overridden as section.field=value, e.g. `ppo.entropy_cost=0.01
 env.depth.frames=8`; see mjx_quad/config.py for every field. Progress goes to the console, to
@@ -17,6 +18,7 @@ import concurrent.futures
 import dataclasses
 import functools
 import json
+import os
 import shutil
 import sys
 import time
@@ -42,7 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None, help="random seed of the first run (default 0)")
     p.add_argument("--num-seeds", type=int, default=None, help="independent seeds trained in one program")
     p.add_argument("--run-dir", default=None, help="output directory (default runs/<env>_<model>_s<seed>)")
-    p.add_argument("--resume", action="store_true", help="continue from the run directory's latest checkpoint")
+    p.add_argument("--resume", action="store_true", help="continue from the run directory's latest checkpoint (a whole one, or an unpacked "
+                   "`python -m mjx_quad.checkpoint export` archive: the learner, with fresh environments)")
     p.add_argument("--overwrite", action="store_true", help="delete an existing run directory first")
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
                    help="stop cleanly (final checkpoint) after this much training wall-clock")  # fmt: skip
@@ -183,14 +186,16 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False, time_limit: fl
         state, compiled = init_and_compile(init, chunk, seed_keys)
         _COMPILED[config] = compiled
     if resume and mngr.latest_step() is not None:
-        state, step = checkpoint.restore_state(run_dir, state, config)
-        print(f"resumed from checkpoint at {step:,} env steps", flush=True)
+        state, step, whole = checkpoint.restore_state(run_dir, state, config)
+        print(f"resumed from checkpoint at {step:,} env steps"
+              + ("" if whole else " (learner only: parameters, optimiser, normaliser, RNG; environments reset)"), flush=True)  # fmt: skip
     compile_s = time.perf_counter() - t0
     print(f"compiled in {compile_s:.1f} s (init + training step)", flush=True)
 
     writer = SummaryWriter(str(run_dir / "tb"))
     log_path = run_dir / "metrics.jsonl"
     iteration = start_iteration = int(np.asarray(state.iteration)[0])
+    _truncate_log(log_path, start_iteration)
     per_call = tr.iterations_per_call
     train_s, last = 0.0, {}
     history = []
@@ -240,6 +245,19 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False, time_limit: fl
         "final": {k: np.asarray(v).tolist() for k, v in last.items()}, "config": to_dict(config),
     }, indent=2))  # fmt: skip
     return 0
+
+
+def _truncate_log(log_path: Path, iteration: int) -> None:
+    """Drops log rows after `iteration`: a resumed run re-runs the iterations its checkpoint had
+    not reached, and would otherwise log them twice. Rewritten atomically."""
+    if not log_path.is_file():
+        return
+    lines = log_path.read_text().splitlines(keepends=True)
+    kept = [line for line in lines if json.loads(line)["iteration"] <= iteration]
+    if len(kept) < len(lines):
+        tmp = log_path.with_name(log_path.name + ".tmp")
+        tmp.write_text("".join(kept))
+        os.replace(tmp, log_path)
 
 
 def _progress(it, total, env_steps, sps, m, train_s, eta) -> str:

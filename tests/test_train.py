@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -79,6 +80,8 @@ def test_resume_after_a_crash_continues_exactly(finished_run, tmp_path):
     assert checkpoint.manager(crashed).latest_step() == steps[-2]
     assert train.main(["--run-dir", str(crashed), "--resume"]) == 0
     assert checkpoint.manager(crashed).latest_step() == steps[-1]
+    iterations = [json.loads(line)["iteration"] for line in (crashed / "metrics.jsonl").read_text().splitlines()]
+    assert iterations == list(range(1, len(iterations) + 1))  # re-run iterations are logged once
     for a, b in zip(_params(finished_run), _params(crashed)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
@@ -104,6 +107,40 @@ def test_load_policy_acts_and_rejects_bad_paths(finished_run, tmp_path):
             f.write_text("not json")
     with pytest.raises(checkpoint.CheckpointError, match="unreadable|not an mjx_quad"):
         checkpoint.load_policy(damaged)
+
+
+def test_an_exported_run_resumes_its_learner_with_fresh_environments(finished_run, tmp_path):
+    # The export drops the environments (~0.5 GB at paper sizes) but keeps the learner, so a run
+    # can move between machines: same parameters, optimiser, normaliser, RNG and counters.
+    steps = checkpoint.manager(finished_run).all_steps()
+    stopped = tmp_path / "stopped"
+    shutil.copytree(finished_run, stopped)
+    shutil.rmtree(stopped / "checkpoints" / str(steps[-1]))
+    archive = checkpoint.export_policy(stopped, tmp_path / "run.tar.gz")
+    moved = tmp_path / "moved"
+    with tarfile.open(archive) as tar:
+        tar.extractall(moved, filter="data")
+    assert not (moved / "checkpoints" / str(steps[-2]) / "state").exists()
+    config = checkpoint.read_config(finished_run)
+    init, _ = train._programs(config)
+    live = init(jax.vmap(jax.random.PRNGKey)(np.arange(config.train.num_seeds) + 7))
+    whole_state, step, whole = checkpoint.restore_state(stopped, live, config)
+    learner_state, step_b, learner_whole = checkpoint.restore_state(moved, live, config)
+    assert whole and not learner_whole and step == step_b == steps[-2]
+    for name in ("params", "opt_state", "normalizer", "rng", "env_steps", "iteration"):
+        for a, b in zip(jax.tree.leaves(getattr(whole_state, name)), jax.tree.leaves(getattr(learner_state, name))):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    for a, b in zip(jax.tree.leaves(learner_state.env_state), jax.tree.leaves(live.env_state)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))  # the fresh environments
+    assert train.main(["--run-dir", str(moved), "--resume"]) == 0
+    assert checkpoint.manager(moved).latest_step() == steps[-1]
+    iterations = [json.loads(line)["iteration"] for line in (moved / "metrics.jsonl").read_text().splitlines()]
+    assert iterations == list(range(1, len(iterations) + 1))  # the log continues where the export stopped
+    # A policy-only archive (no learner item, as exports made before this existed) is refused.
+    shutil.rmtree(moved / "checkpoints" / str(steps[-1]))
+    shutil.rmtree(moved / "checkpoints" / str(steps[-2]) / "learner")
+    with pytest.raises(checkpoint.CheckpointError, match="holds a policy only"):
+        checkpoint.restore_state(moved, live, config)
 
 
 def test_policy_trained_on_a_gpu_loads_and_acts_on_the_cpu(tmp_path):
@@ -157,8 +194,6 @@ def _egl_renders() -> bool:
 
 
 def test_evaluate_cli_writes_metrics_and_video(finished_run, tmp_path):
-    import json
-
     from PIL import Image
 
     def evaluate(*args):
