@@ -68,10 +68,10 @@ def main(argv: list[str] | None = None) -> int:
         table = perf.report(paths)
         print(table, end="")
         if args.md:
-            tmp = args.md + ".partial"
-            with open(tmp, "w") as f:
-                f.write(f"# Benchmark results\n\nRegenerate: `python -m mjx_quad.bench report {' '.join(paths)} --md {args.md}`\n\n{table}")
-            os.replace(tmp, args.md)
+            from mjx_quad.checkpoint import write_text_atomic
+
+            regenerate = f"python -m mjx_quad.bench report {' '.join(paths)} --md {args.md}"
+            write_text_atomic(args.md, f"# Benchmark results\n\nRegenerate: `{regenerate}`\n\n{table}")
         return 0
 
     from mjx_quad import perf

@@ -35,12 +35,22 @@ class CheckpointError(ValueError):
     """A missing, unreadable, foreign or mismatched checkpoint."""
 
 
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Writes `path` through a temporary file beside it and a rename: readers and a crash mid-write
+    see the old file or the whole new one, never part of it."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".partial")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def write_config(run_dir: Path, config: RunConfig) -> None:
-    """Writes config.json atomically (temp file + rename)."""
+    """Writes config.json atomically."""
     run_dir.mkdir(parents=True, exist_ok=True)
-    tmp = run_dir / (CONFIG_FILE + ".tmp")
-    tmp.write_text(json.dumps(to_dict(config), indent=2, sort_keys=True))
-    os.replace(tmp, run_dir / CONFIG_FILE)
+    write_text_atomic(run_dir / CONFIG_FILE, json.dumps(to_dict(config), indent=2, sort_keys=True))
 
 
 def read_config(run_dir: Path) -> RunConfig:
@@ -270,7 +280,7 @@ def export_policy(path: str | Path, out: str | Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python -m mjx_quad.checkpoint export RUN_DIR OUT.tar.gz`: a policy-only copy of a run."""
+    """`python -m mjx_quad.checkpoint export RUN_DIR OUT.tar.gz`: a run without its environments."""
     import argparse
     import sys
 

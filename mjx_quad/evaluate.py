@@ -267,7 +267,7 @@ VIDEO_FORMATS = (".gif", ".mp4")
 def main(argv: list[str] | None = None) -> int:
     apply_default_xla_flags()
     args = build_parser().parse_args(argv)
-    from mjx_quad.checkpoint import CheckpointError
+    from mjx_quad.checkpoint import CheckpointError, write_text_atomic
 
     if args.video:
         if not args.video.endswith(VIDEO_FORMATS):
@@ -287,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print(format_table(result))
     if args.json:
-        Path(args.json).write_text(json.dumps({k: v for k, v in result.items() if k not in ("trajectory", "env_object")}, indent=2))
+        write_text_atomic(args.json, json.dumps({k: v for k, v in result.items() if k not in ("trajectory", "env_object")}, indent=2))
     if args.video:
         try:
             write_video(result, args.video)

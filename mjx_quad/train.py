@@ -18,7 +18,6 @@ import concurrent.futures
 import dataclasses
 import functools
 import json
-import os
 import shutil
 import sys
 import time
@@ -240,7 +239,7 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False, time_limit: fl
           f"{ppo.samples_per_iteration * iteration * tr.num_seeds / max(train_s, 1e-9):,.0f} env steps/s overall; "
           f"checkpoint {run_dir / checkpoint.CHECKPOINT_SUBDIR}", flush=True)  # fmt: skip
     _final_table(last)
-    (run_dir / "summary.json").write_text(json.dumps({
+    checkpoint.write_text_atomic(run_dir / "summary.json", json.dumps({
         "compile_s": compile_s, "train_s": train_s, "iterations": iteration, "env_steps": iteration * ppo.samples_per_iteration,
         "final": {k: np.asarray(v).tolist() for k, v in last.items()}, "config": to_dict(config),
     }, indent=2))  # fmt: skip
@@ -255,9 +254,9 @@ def _truncate_log(log_path: Path, iteration: int) -> None:
     lines = log_path.read_text().splitlines(keepends=True)
     kept = [line for line in lines if json.loads(line)["iteration"] <= iteration]
     if len(kept) < len(lines):
-        tmp = log_path.with_name(log_path.name + ".tmp")
-        tmp.write_text("".join(kept))
-        os.replace(tmp, log_path)
+        from mjx_quad.checkpoint import write_text_atomic
+
+        write_text_atomic(log_path, "".join(kept))
 
 
 def _progress(it, total, env_steps, sps, m, train_s, eta) -> str:
