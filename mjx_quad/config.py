@@ -329,6 +329,11 @@ class RunConfig:
         self.model.validate()
         self.ppo.validate()
         self.train.validate()
+        if self.model.fused_actor_critic and self.train.num_seeds > 1:
+            raise ValueError(
+                f"model.fused_actor_critic=True with train.num_seeds={self.train.num_seeds}: the vmapped seeds of a fused "
+                "actor-critic crash XLA:CPU; use one seed or model.fused_actor_critic=False"
+            )
         return self
 
 

@@ -216,7 +216,7 @@ def bench_train(scene: str, backbone: str, overrides=(), iterations: int = 3, br
     name = f"train/{scene}/{backbone}" + (f"/{cfg.train.num_seeds}seeds" if cfg.train.num_seeds > 1 else "")
     out = [record(name, cfg.ppo.num_envs, steps / median, "env steps/s",
                   Timing(compile_s, median, runs), samples_per_iteration=cfg.ppo.samples_per_iteration,
-                  seeds=cfg.train.num_seeds)]  # fmt: skip
+                  seeds=cfg.train.num_seeds, overrides=list(overrides))]  # fmt: skip
     if breakdown:
         out[0]["breakdown_s_per_iteration"] = _breakdown(env, ac, cfg, state, median / cfg.train.iterations_per_call)
     return out
@@ -245,8 +245,8 @@ def _breakdown(env, ac, cfg, state, iteration_s: float) -> dict:
     def with_policy(s, key):
         def body(s, k):
             nobs = normalize_obs(normalizer, s.obs, cfg.ppo.obs_clip)
-            mean, log_std = ac.policy_apply(params, nobs)
-            v = ac.value_apply(params, nobs) + ac.value_apply(params, normalize_obs(normalizer, s.final_obs, cfg.ppo.obs_clip))
+            mean, log_std, v = ac.policy_value_apply(params, nobs)
+            v = v + ac.value_apply(params, normalize_obs(normalizer, s.final_obs, cfg.ppo.obs_clip))
             s = jax.vmap(env.step)(s, mean + jnp.exp(log_std) * jax.random.normal(k, mean.shape))
             return s, v.mean()
 
@@ -316,12 +316,12 @@ def bench_model(backbone: str, batch: int, repeats: int = 10, overrides=()) -> l
     obs = {"proprio": jax.random.normal(k1, (batch, 93)), "depth": jax.random.normal(k2, (batch, d.frames, d.height, d.width))}
 
     def forward(p, o):
-        mean, _ = ac.policy_apply(p, o)
-        return mean, ac.value_apply(p, o)
+        mean, _, value = ac.policy_value_apply(p, o)
+        return mean, value
 
     def loss(p, o):
-        mean, log_std = ac.policy_apply(p, o)
-        return jnp.mean(mean**2) + jnp.mean(log_std) + jnp.mean(ac.value_apply(p, o) ** 2)
+        mean, log_std, value = ac.policy_value_apply(p, o)
+        return jnp.mean(mean**2) + jnp.mean(log_std) + jnp.mean(value**2)
 
     out = []
     for name, fn in (("forward", forward), ("forward+backward", jax.grad(loss))):
@@ -419,8 +419,9 @@ def report(paths: list[str]) -> str:
         if "compile_s" in r:
             figure += f", compile {r['compile_s']:.1f} s"
         targets = _target_rows(r) or [("", "")]
+        name = r["name"] + (f" ({', '.join(r['overrides'])})" if r.get("overrides") else "")
         for text, status in targets:
-            rows.append([r["name"], str(r["batch"]), figure, r["unit"], r["device"], r["date"], text, status])
+            rows.append([name, str(r["batch"]), figure, r["unit"], r["device"], r["date"], text, status])
     rows += _token_rows(records)
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     lines += ["| " + " | ".join(row) + " |" for row in rows]

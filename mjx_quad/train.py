@@ -167,6 +167,7 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False, time_limit: fl
 
     from mjx_quad import checkpoint
 
+    config = _dividing_iterations_per_call(config)
     ppo, tr = config.ppo, config.train
     init, chunk = _programs(config)
     seed_keys = jax.vmap(jax.random.PRNGKey)(np.arange(tr.seed, tr.seed + tr.num_seeds))
@@ -244,6 +245,17 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False, time_limit: fl
         "final": {k: np.asarray(v).tolist() for k, v in last.items()}, "config": to_dict(config),
     }, indent=2))  # fmt: skip
     return 0
+
+
+def _dividing_iterations_per_call(config: RunConfig) -> RunConfig:
+    """`train.iterations_per_call` lowered to the largest count that divides the run's iterations,
+    so the last call does not run past the budget (1,500 iterations at 16 per call would run 1,504)."""
+    total, per_call = config.ppo.num_iterations, config.train.iterations_per_call
+    fitted = max(d for d in range(1, min(per_call, total) + 1) if total % d == 0)
+    if fitted == per_call:
+        return config
+    print(f"train.iterations_per_call={per_call} does not divide the run's {total} iterations; using {fitted}", flush=True)
+    return dataclasses.replace(config, train=dataclasses.replace(config.train, iterations_per_call=fitted))
 
 
 def _truncate_log(log_path: Path, iteration: int) -> None:

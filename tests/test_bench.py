@@ -54,3 +54,13 @@ def test_report_applies_each_target_and_its_bound():
     for rec, statuses in cases:
         got = [status for _, status in perf._target_rows(base | rec)]
         assert got == statuses, (rec, got)
+
+
+def test_report_names_the_overrides_a_measurement_ran_with(tmp_path):
+    rec = {"name": "train/thin/ssd_mamba2", "batch": 8192, "figure": 1.5e5, "unit": "env steps/s",
+           "device": "NVIDIA H100 80GB HBM3", "date": "2026-12-16", "overrides": ["ppo.num_envs=8192"]}  # fmt: skip
+    path = tmp_path / "r.jsonl"
+    path.write_text(json.dumps(rec) + "\n" + json.dumps(rec | {"overrides": []}) + "\n")
+    rows = [line for line in perf.report([str(path)]).splitlines() if line.startswith("| train/")]
+    assert rows[0].startswith("| train/thin/ssd_mamba2 (ppo.num_envs=8192) | 8192 | 150,000.0") and "| met |" in rows[0]
+    assert rows[1].startswith("| train/thin/ssd_mamba2 | 8192 |")

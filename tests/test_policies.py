@@ -272,3 +272,32 @@ def test_temporal_sequence_equals_step_by_step_rollout():
     assert np.abs(np.asarray(mean_other[0, -1] - mean_seq[0, -1])).max() > 1e-7
     # ... unless an episode start cut the history off (env 1 restarted at step 3).
     np.testing.assert_allclose(np.asarray(mean_other[1, -1]), np.asarray(mean_seq[1, -1]), atol=2e-5)
+
+
+# Mamba2 fusion, attention fusion, and no fusion at all (the vision-only variants differ only in
+# dropping the proprio token); three, not five, to keep the CPU test time down.
+@pytest.mark.parametrize("backbone", ["ssd_mamba2", "transformer", "proprio_only"])
+def test_fused_actor_critic_is_the_two_networks(backbone):
+    # One vmapped trunk over stacked parameters must give the policy and value networks' own
+    # outputs and gradients, on the same parameters, at full fp32 matmul precision.
+    shapes = (10, (4, 16, 16), 3)
+    base = ModelConfig(backbone=backbone, cnn_layers=SMOKE_CNN, matmul_precision="float32")
+    apart = make_policy(dataclasses.replace(base, fused_actor_critic=False), *shapes)
+    fused = make_policy(dataclasses.replace(base, fused_actor_critic=True), *shapes)
+    params = apart.init(jax.random.key(0))
+    obs = random_obs(jax.random.key(1), 8, 10, (4, 16, 16))
+
+    def loss(ac, p):
+        mean, log_std, value = ac.policy_value_apply(p, obs)
+        return jnp.sum(jnp.sin(mean)) + jnp.sum(log_std) + jnp.sum(value**2), (mean, log_std, value)
+
+    (_, reference), grads_ref = jax.jit(jax.value_and_grad(functools.partial(loss, apart), has_aux=True))(params)
+    (_, outputs), grads = jax.jit(jax.value_and_grad(functools.partial(loss, fused), has_aux=True))(params)
+    # Apart is the two networks called on their own (the reference path of evaluation).
+    np.testing.assert_allclose(reference[0], apart.policy_apply(params, obs)[0], rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(reference[2], apart.value_apply(params, obs), rtol=1e-6, atol=1e-7)
+    for got, want in zip(outputs, reference):
+        np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6)
+    assert jax.tree.structure(grads) == jax.tree.structure(params)
+    for (path, got), want in zip(jax.tree_util.tree_leaves_with_path(grads), jax.tree.leaves(grads_ref)):
+        np.testing.assert_allclose(got, want, rtol=1e-3, atol=1e-6, err_msg=jax.tree_util.keystr(path))

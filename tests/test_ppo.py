@@ -63,17 +63,14 @@ def test_ppo_loss_clips_the_ratio():
     cfg = PPOConfig(clip_epsilon=0.2, value_cost=0.5, entropy_cost=0.0)
     log_std = jnp.zeros(1)
 
-    def policy_apply(params, obs):
-        return params["mean"] * jnp.ones((2, 1)), log_std
-
-    def value_apply(params, obs):
-        return jnp.zeros(2)
+    def policy_value_apply(params, obs):
+        return params["mean"] * jnp.ones((2, 1)), log_std, jnp.zeros(2)
 
     action = jnp.zeros((2, 1))
     old = gaussian_log_prob(action, jnp.zeros((2, 1)), log_std)
     batch = Minibatch(obs={}, action=action, log_prob=old, advantage=jnp.array([1.0, -1.0]), target=jnp.array([1.0, 3.0]))
     # mean = 1: ratio = exp(-0.5) = 0.607 for both samples.
-    loss, stats = ppo_loss({"mean": jnp.float32(1.0)}, batch, policy_apply, value_apply, cfg)
+    loss, stats = ppo_loss({"mean": jnp.float32(1.0)}, batch, policy_value_apply, cfg)
     ratio = math.exp(-0.5)
     # A=+1: min(0.607, clip=0.8) = 0.607; A=-1: min(-0.607, -0.8) = -0.8  -> mean -(0.607-0.8)/2
     expected_policy = -((ratio * 1.0) + (-0.8)) / 2
@@ -81,6 +78,6 @@ def test_ppo_loss_clips_the_ratio():
     assert float(stats["value_loss"]) == pytest.approx(0.5 * (1 + 9) / 2)
     assert float(loss) == pytest.approx(expected_policy + 0.5 * 2.5, rel=1e-5)
     # The clipped sample passes no gradient: d loss / d mean comes from the A=+1 sample only.
-    g = jax.grad(lambda m: ppo_loss({"mean": m}, batch, policy_apply, value_apply, cfg)[0])(jnp.float32(1.0))
+    g = jax.grad(lambda m: ppo_loss({"mean": m}, batch, policy_value_apply, cfg)[0])(jnp.float32(1.0))
     # d/dm [-(exp(-m^2/2) * 1) / 2] = m exp(-m^2/2) / 2
     assert float(g) == pytest.approx(ratio / 2, rel=1e-5)

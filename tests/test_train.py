@@ -18,7 +18,7 @@ from conftest import smoke_config
 from mjx_quad import checkpoint, train
 
 # Tiny, quick-to-compile run: flat ground, the blind MLP policy, 4 iterations of 8 envs x 8 steps.
-TINY = ("--env", "flat", "--model", "proprio_only", "--preset", "smoke", "train.checkpoint_every=2")
+TINY = ("--env", "flat", "--model", "proprio_only", "--preset", "smoke", "train.checkpoint_every=2", "model.fused_actor_critic=True")
 
 
 def _cli(args, tmp_path):
@@ -38,6 +38,8 @@ def _cli(args, tmp_path):
         (["env.depth.height=abc"], "error: config field 'env.depth.height': cannot use 'abc'"),
         (["--preset", "huge"], "error: unknown preset 'huge'; valid: paper, smoke"),
         (["--resume"], "error: --resume: run directory"),
+        (["--num-seeds", "2", "model.fused_actor_critic=True"],
+         "error: model.fused_actor_critic=True with train.num_seeds=2: the vmapped seeds"),
     ],
 )
 def test_bad_input_fails_with_one_clear_line_and_writes_nothing(args, message, tmp_path):
@@ -164,6 +166,19 @@ def test_metrics_and_config_are_written(finished_run):
     assert len(lines) == 4
     assert checkpoint.read_config(finished_run).model.backbone == "proprio_only"
     assert any(Path(finished_run / "tb").iterdir())
+
+
+def test_a_last_call_past_the_budget_keeps_only_the_budget(finished_run, tmp_path):
+    # 3 iterations per call do not divide a 4-iteration budget: the run uses 2 per call and ends
+    # where the 1-per-call run ended (same step count, normaliser fed the same samples).
+    run = tmp_path / "c"
+    assert train.main(["--run-dir", str(run), *TINY, "train.iterations_per_call=3"]) == 0
+    assert checkpoint.manager(run).latest_step() == checkpoint.manager(finished_run).latest_step() == 256
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in rows] == [1, 2, 3, 4] and rows[-1]["env_steps"] == 256
+    ours, reference = checkpoint.load_policy(run).normalizer, checkpoint.load_policy(finished_run).normalizer
+    for key in ("mean", "std"):
+        np.testing.assert_allclose(np.asarray(ours[key]), np.asarray(reference[key]), rtol=1e-5, atol=1e-6)
 
 
 def test_first_episodes_are_staggered_over_the_time_limit():

@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# Planned: the paper's full budget (24.6 M steps) for SSD-Mamba2 on `thin`, split over two calls by
+# The paper's full budget (24.6 M steps) for SSD-Mamba2 on `thin`, split over two calls by
 # the export/resume path. First call: no runs/carry yet -> train with a time limit, export.
 # Second call: carry runs/carry (the unpacked export of the first, ~13 MB) -> resume to the end,
 # export, evaluate on thin/rugged/sphere.
 #   run: bash experiments/gpu/session8.sh            carry: [".whl"]               (first)
 #   then: mkdir -p runs/carry && tar -xzf <files_at>/run.tar.gz -C runs/carry
 #   run: bash experiments/gpu/session8.sh            carry: [".whl", "runs/carry"]  (second)
+# Ran 2026-12-16 on an H200: the first call alone trained the whole budget (443 s at 55,658 env steps/s).
 source experiments/gpu/setup.sh
 export XLA_FLAGS="--xla_gpu_experimental_enable_fusion_autotuner=false"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/gpu.txt

@@ -58,6 +58,13 @@ class ModelConfig:
     # optimiser state, LayerNorm/RMSNorm statistics, Mamba2 step sizes and SSD recurrence, and the
     # output layers (action mean, value) stay float32.
     compute_dtype: str = "float32"
+    # Train the policy and value networks as one: their identical trunks (everything up to the
+    # output layers) run vmapped over stacked parameters, so each kernel does both networks' work.
+    # The same maths; parameters and checkpoints are unchanged. It made the training loop 7.7 %
+    # faster on an H100 (experiments/results/bench). Off by default: with train.num_seeds > 1 the
+    # compiled step segfaults on XLA:CPU (jax 0.10.2), so RunConfig refuses that combination.
+    # Temporal mode runs the two networks apart whatever this says.
+    fused_actor_critic: bool = False
 
     def validate(self) -> ModelConfig:
         """Raises ValueError (one line naming the field) on an invalid config; returns self."""

@@ -136,10 +136,13 @@ class Head(nn.Module):
     output_size: int
     final_scale: float = 1.0
     dtype: Any = jnp.float32  # of the hidden layers; the output layer always computes in float32
+    hidden_only: bool = False  # return the last hidden layer (B, hidden[-1]) and skip the output
 
     @nn.compact
     def __call__(self, features: jax.Array) -> jax.Array:
         x = MLP(self.hidden, self.dtype, name="mlp")(features)
+        if self.hidden_only:
+            return x
         return nn.Dense(
             self.output_size, kernel_init=nn.initializers.orthogonal(self.final_scale), name="out"
         )(x.astype(jnp.float32))

@@ -76,6 +76,7 @@ class BackboneNetwork(nn.Module):
     config: ModelConfig
     output_size: int
     final_scale: float
+    hidden_only: bool = False  # stop before the head's output layer: (B, head_hidden[-1])
 
     @nn.compact
     def __call__(self, obs: Obs, carry: tuple | None = None, start: jax.Array | None = None):
@@ -105,7 +106,8 @@ class BackboneNetwork(nn.Module):
                 features = jnp.concatenate([tokens[:, 0], tokens[:, 1:].mean(axis=1)], axis=-1)  # (B, 2d)
             else:
                 features = tokens.mean(axis=1)  # (B, d)
-        return Head(c.head_hidden, self.output_size, self.final_scale, dtype, name="head")(features)
+        head = Head(c.head_hidden, self.output_size, self.final_scale, dtype, self.hidden_only, name="head")
+        return head(features)
 
     def _temporal(self, obs: Obs, carry: tuple, start: jax.Array):
         c = self.config
@@ -168,6 +170,9 @@ class ActorCritic(NamedTuple):
     init: Callable[[jax.Array], Params]
     policy_apply: Callable[[Params, Obs], tuple[jax.Array, jax.Array]]  # -> mean (B, A), log_std (A,)
     value_apply: Callable[[Params, Obs], jax.Array]  # -> value (B,)
+    # Both at once -> (mean (B, A), log_std (A,), value (B,)); one vmapped trunk when
+    # config.fused_actor_critic, else the two networks one after the other.
+    policy_value_apply: Callable[[Params, Obs], tuple[jax.Array, jax.Array, jax.Array]]
     # Policy network's Mamba2 activations: {"layer_i": {"dt": (B, L, H), "B": (B, L, N),
     # "C": (B, L, N), "gate": (B, L, d_inner)}}; {} for backbones without Mamba2 layers.
     intermediates: Callable[[Params, Obs], dict]
@@ -194,6 +199,7 @@ def make_policy(
         cnn_token_grid(depth_shape[1:], config.cnn_layers)
     policy = GaussianPolicy(config, action_size)
     value = ValueNetwork(config)
+    trunk = BackboneNetwork(config, 1, 1.0, hidden_only=True)  # either network up to its output layer
 
     def at_precision(fn: Callable) -> Callable:
         # The precision is recorded in each matmul/conv when traced, so backward passes inherit it.
@@ -246,6 +252,22 @@ def make_policy(
     def value_apply(params: Params, obs: Obs) -> jax.Array:
         return value.apply({"params": params["value"]}, check(obs))
 
+    def policy_value_apply(params: Params, obs: Obs) -> tuple[jax.Array, jax.Array, jax.Array]:
+        checked = check(obs)
+        if not config.fused_actor_critic or config.temporal:
+            mean, log_std = policy.apply({"params": params["policy"]}, checked)
+            return mean, log_std, value.apply({"params": params["value"]}, checked)
+        nets = (params["policy"]["network"], params["value"]["network"])
+        # The output layers differ in width (A vs 1), so they stay outside the stacked trunk.
+        trunks = [dict(net, head={k: v for k, v in net["head"].items() if k != "out"}) for net in nets]
+        stacked = jax.tree.map(lambda a, b: jnp.stack([a, b]), *trunks)
+        hidden = jax.vmap(lambda p: trunk.apply({"params": p}, checked))(stacked)  # (2, B, head_hidden[-1])
+
+        def output_layer(x: jax.Array, net) -> jax.Array:  # nn.Dense of Head, float32
+            return x.astype(jnp.float32) @ net["head"]["out"]["kernel"] + net["head"]["out"]["bias"]
+
+        return output_layer(hidden[0], nets[0]), params["policy"]["log_std"], output_layer(hidden[1], nets[1])[:, 0]
+
     def intermediates(params: Params, obs: Obs) -> dict:
         _, state = policy.apply({"params": params["policy"]}, check(obs), mutable=["intermediates"])
         sown = state.get("intermediates", {}).get("network", {})
@@ -257,9 +279,11 @@ def make_policy(
             if f"fusion_{index}" in sown
         }
 
-    policy_apply, value_apply, intermediates = map(at_precision, (policy_apply, value_apply, intermediates))
+    policy_apply, value_apply, policy_value_apply, intermediates = map(
+        at_precision, (policy_apply, value_apply, policy_value_apply, intermediates)
+    )
     if not config.temporal:
-        return ActorCritic(init, policy_apply, value_apply, intermediates)
+        return ActorCritic(init, policy_apply, value_apply, policy_value_apply, intermediates)
 
     d_inner = config.expand * config.token_width
 
@@ -283,4 +307,6 @@ def make_policy(
         return value.apply({"params": params["value"]}, sequence_obs(obs), carry, start)
 
     policy_sequence, value_sequence = at_precision(policy_sequence), at_precision(value_sequence)
-    return ActorCritic(init, policy_apply, value_apply, intermediates, initial_carry, policy_sequence, value_sequence)
+    return ActorCritic(
+        init, policy_apply, value_apply, policy_value_apply, intermediates, initial_carry, policy_sequence, value_sequence
+    )

@@ -36,19 +36,19 @@ class Minibatch(NamedTuple):
     target: jax.Array  # (M,) value targets (GAE returns)
 
 
-def ppo_loss(params, batch: Minibatch, policy_apply, value_apply, cfg: PPOConfig) -> tuple[jax.Array, dict]:
+def ppo_loss(params, batch: Minibatch, policy_value_apply, cfg: PPOConfig) -> tuple[jax.Array, dict]:
     """-L_clip + value_cost * L_V - entropy_cost * H (the paper's J(theta, phi)).
 
+    `policy_value_apply(params, obs) -> (mean (M, A), log_std (A,), value (M,))`.
     `batch.advantage` is used as given: the train step normalises it per minibatch, with statistics
     taken over every device's share of the minibatch."""
-    mean, log_std = policy_apply(params, batch.obs)
+    mean, log_std, value = policy_value_apply(params, batch.obs)
     log_prob = gaussian_log_prob(batch.action, mean, log_std)
     advantage = batch.advantage  # normalised by the caller (across devices) when configured
     ratio = jnp.exp(log_prob - batch.log_prob)
     clipped = jnp.clip(ratio, 1.0 - cfg.clip_epsilon, 1.0 + cfg.clip_epsilon)
     policy_loss = -jnp.mean(jnp.minimum(ratio * advantage, clipped * advantage))
 
-    value = value_apply(params, batch.obs)
     value_loss = 0.5 * jnp.mean((value - batch.target) ** 2)
     entropy = gaussian_entropy(log_std)
     total = policy_loss + cfg.value_cost * value_loss - cfg.entropy_cost * entropy

@@ -131,9 +131,8 @@ def make_iteration(env: QuadrupedEnv, ac: ActorCritic, cfg: RunConfig, num_shard
 
         def act(obs, key, agent):
             if not temporal:
-                nobs = normalize_obs(normalizer, obs, clip)
-                mean, log_std = ac.policy_apply(params, nobs)
-                return (*sample(mean, log_std, key), ac.value_apply(params, nobs), None)
+                mean, log_std, v = ac.policy_value_apply(params, normalize_obs(normalizer, obs, clip))
+                return (*sample(mean, log_std, key), v, None)
             seq, start = one_step(obs), agent["start"][:, None]
             mean, log_std, policy_carry = ac.policy_sequence(params, seq, agent["carry"]["policy"], start)
             v, value_carry = ac.value_sequence(params, seq, agent["carry"]["value"], start)
@@ -170,17 +169,13 @@ def make_iteration(env: QuadrupedEnv, ac: ActorCritic, cfg: RunConfig, num_shard
             )  # fmt: skip
             rows, per_minibatch = n, local_minibatch
 
-        def sequence_policy(params, obs):
+        def sequence_policy_value(params, obs):
             net_obs = {"proprio": obs["proprio"], "depth": obs["depth"]}
             mean, log_std, _ = ac.policy_sequence(params, net_obs, obs["carry"]["policy"], obs["start"])
-            return mean.reshape(-1, mean.shape[-1]), log_std
-
-        def sequence_value(params, obs):
-            net_obs = {"proprio": obs["proprio"], "depth": obs["depth"]}
             v, _ = ac.value_sequence(params, net_obs, obs["carry"]["value"], obs["start"])
-            return v.reshape(-1)
+            return mean.reshape(-1, mean.shape[-1]), log_std, v.reshape(-1)
 
-        policy_fn, value_fn = (sequence_policy, sequence_value) if temporal else (ac.policy_apply, ac.value_apply)
+        policy_value_fn = sequence_policy_value if temporal else ac.policy_value_apply
 
         def sgd_step(carry, batch: Minibatch):
             params, opt_state = carry
@@ -192,7 +187,7 @@ def make_iteration(env: QuadrupedEnv, ac: ActorCritic, cfg: RunConfig, num_shard
                 mu = mean_all(adv)
                 sigma = jnp.sqrt(mean_all((adv - mu) ** 2))
                 batch = batch._replace(advantage=(adv - mu) / (sigma + 1e-8))
-            (_, stats), grads = jax.value_and_grad(ppo_loss, has_aux=True)(params, batch, policy_fn, value_fn, ppo)
+            (_, stats), grads = jax.value_and_grad(ppo_loss, has_aux=True)(params, batch, policy_value_fn, ppo)
             if sharded:
                 grads = jax.lax.pmean(grads, AXIS)
                 stats = jax.lax.pmean(stats, AXIS)
