@@ -263,8 +263,9 @@ def make_policy(
         stacked = jax.tree.map(lambda a, b: jnp.stack([a, b]), *trunks)
         hidden = jax.vmap(lambda p: trunk.apply({"params": p}, checked))(stacked)  # (2, B, head_hidden[-1])
 
-        def output_layer(x: jax.Array, net) -> jax.Array:  # nn.Dense of Head, float32
-            return x.astype(jnp.float32) @ net["head"]["out"]["kernel"] + net["head"]["out"]["bias"]
+        def output_layer(x: jax.Array, net) -> jax.Array:  # Head's own output Dense, float32
+            out = net["head"]["out"]
+            return nn.Dense(out["bias"].shape[0]).apply({"params": out}, x.astype(jnp.float32))
 
         return output_layer(hidden[0], nets[0]), params["policy"]["log_std"], output_layer(hidden[1], nets[1])[:, 0]
 
