@@ -2,7 +2,7 @@
 `thin`, N seeds each (vmapped in one program), evaluated on `thin`.
 
     python experiments/baselines.py --seeds 10          # GPU: the paper's budget per backbone
-    python experiments/baselines.py --quick             # CPU: tiny, two backbones
+    python experiments/baselines.py --quick             # CPU: tiny, SSD-Mamba2 only
 """
 
 from __future__ import annotations

@@ -48,7 +48,9 @@ PAPER_FRAMES = {  # frames -> scene -> (return, collisions, distance)
     16: {"thin": (466.72, 289.33, 8.09), "rugged": (391.48, 658.70, 7.69), "sphere": (609.38, 143.87, 11.64)},
 }
 BACKBONES = ("proprio_only", "transformer_vision", "mamba2_vision", "transformer", "ssd_mamba2")
-QUICK_BACKBONES = ("proprio_only", "ssd_mamba2")
+# --quick trains one backbone: the loops over backbones are the same for one or five, and each
+# backbone costs the CPU test suite a training compile and three evaluation compiles.
+QUICK_BACKBONES = ("ssd_mamba2",)
 
 
 def parser(description: str) -> argparse.ArgumentParser:
@@ -83,9 +85,24 @@ def train_run(run_dir: Path, scene: str, backbone: str, seeds: int, quick: bool,
 
 
 def evaluate_run(run_dir: Path, scene: str, episodes: int) -> dict:
+    """The run's evaluation on `scene` ({"summary": ..., ...}), kept in run_dir/evaluations/ and
+    reused while the run's latest checkpoint is the one it evaluated: a table that needs a run's
+    figure again (the frame ablation's 4-frame row is the baselines' SSD-Mamba2 run) gets the same
+    numbers without evaluating twice. Delete the file to evaluate again."""
+    from mjx_quad.checkpoint import manager, write_text_atomic
     from mjx_quad.evaluate import evaluate
 
-    return evaluate(str(run_dir), scene, episodes=episodes)
+    cached = run_dir / "evaluations" / f"{scene}_{episodes}_episodes.json"
+    step = manager(run_dir).latest_step()
+    if cached.exists():
+        result = json.loads(cached.read_text())
+        if result.get("step") == step:
+            return result
+    result = evaluate(str(run_dir), scene, episodes=episodes)
+    kept = {k: v for k, v in result.items() if k not in ("trajectory", "env_object")}
+    cached.parent.mkdir(exist_ok=True)
+    write_text_atomic(cached, json.dumps(kept, indent=2, default=str))
+    return result
 
 
 def learning_curves(run_dir: Path, key: str = "episode/return", smooth: int = 1) -> tuple[np.ndarray, np.ndarray]:

@@ -2,6 +2,7 @@
 of every backbone beside the paper's, plus the token-count scaling sweep (SSD-Mamba2 vs attention).
 
     python experiments/complexity_table.py
+    python experiments/complexity_table.py --from-json gpu_complexity.json   # tabulate a saved run
 """
 
 from __future__ import annotations
@@ -15,9 +16,20 @@ from common import RESULTS, parser, write_table
 def main(argv=None) -> Path:
     from mjx_quad import complexity
 
-    args = parser(__doc__).parse_args(argv)
+    p = parser(__doc__)
+    p.add_argument("--from-json", default=None, metavar="PATH",
+                   help="tabulate the result `python -m mjx_quad.complexity --json PATH` saved (on a GPU, say) instead of measuring here")
+    args = p.parse_args(argv)
     out = Path(args.out or RESULTS / "complexity")
-    result = complexity.run(quick=args.quick)
+    if args.from_json:
+        try:
+            result = json.loads(Path(args.from_json).read_text())
+            if not {"models", "scaling"} <= set(result):
+                raise ValueError("it has no 'models' and 'scaling' tables")
+        except (OSError, ValueError) as e:
+            p.error(f"--from-json {args.from_json}: not a complexity result ({e})")
+    else:
+        result = complexity.run(quick=args.quick)
     rows = []
     for r in result["models"]:
         paper = r["paper"]

@@ -2,6 +2,10 @@
 depth frames, evaluated on `thin`, `rugged` and `sphere`.
 
     python experiments/frame_ablation.py --seeds 10
+    python experiments/frame_ablation.py --seeds 10 --runs experiments/results/baselines/runs
+
+The 4-frame setting is the baselines' SSD-Mamba2 run; `--runs` reuses it from baselines.py's runs
+directory instead of training it again.
 """
 
 from __future__ import annotations
@@ -11,20 +15,39 @@ from pathlib import Path
 
 from common import PAPER_FRAMES, RESULTS, evaluate_run, parser, train_run, write_table
 
+from mjx_quad.config import from_json
+
+
+def reusable_four_frame_run(runs: Path, seeds: int) -> Path:
+    """runs/ssd_mamba2, checked to be a finished 4-frame SSD-Mamba2 run on thin with `seeds` seeds."""
+    run = runs / "ssd_mamba2"
+    if not (run / "summary.json").exists():
+        raise SystemExit(f"error: --runs {runs}: no finished run at {run} (baselines.py writes it)")
+    cfg = from_json((run / "config.json").read_text())
+    found = (cfg.model.backbone, cfg.env.scene_name, cfg.env.depth.frames, cfg.train.num_seeds)
+    if found != ("ssd_mamba2", "thin", 4, seeds):
+        raise SystemExit(f"error: --runs {runs}: {run} is (backbone, scene, frames, seeds) = {found}; "
+                         f"need ('ssd_mamba2', 'thin', 4, {seeds})")  # fmt: skip
+    return run
+
 
 def main(argv=None) -> Path:
     p = parser(__doc__)
     p.add_argument("--seeds", type=int, default=10)
     p.add_argument("--total-steps", type=int, default=None)
     p.add_argument("--episodes", type=int, default=32)
+    p.add_argument("--runs", default=None, help="baselines.py's runs directory: reuse its ssd_mamba2 run as the 4-frame row")
     args = p.parse_args(argv)
     out = Path(args.out or RESULTS / "frame_ablation")
     frames_list, scenes = ((4, 2), ("thin",)) if args.quick else ((4, 8, 16), ("thin", "rugged", "sphere"))
     seeds, episodes = (2, 4) if args.quick else (args.seeds, args.episodes)
     rows, results = [], {}
     for frames in frames_list:
-        run = train_run(out / "runs" / f"frames{frames}", "thin", "ssd_mamba2", seeds, args.quick, frames=frames,
-                        total_steps=args.total_steps)  # fmt: skip
+        if frames == 4 and args.runs:
+            run = reusable_four_frame_run(Path(args.runs), seeds)
+        else:
+            run = train_run(out / "runs" / f"frames{frames}", "thin", "ssd_mamba2", seeds, args.quick, frames=frames,
+                            total_steps=args.total_steps)  # fmt: skip
         row = [frames]
         for scene in scenes:
             s = evaluate_run(run, scene, episodes)["summary"]

@@ -275,6 +275,10 @@ class PPOConfig:
     # otherwise every environment that survives reaches the limit in the same iteration, and one
     # rollout in every episode_length steps is all fresh starts (the dips of the first GPU curves).
     stagger_episodes: bool = True
+    # Final observations of time-limited episodes get their bootstrap value this many rows at a
+    # time (as many groups as one step truncates), instead of a value pass over every environment
+    # each step; with staggered episodes about num_envs / episode_length truncate per step.
+    bootstrap_group: int = 32
 
     @property
     def samples_per_iteration(self) -> int:
@@ -289,7 +293,7 @@ class PPOConfig:
         return max(1, math.ceil(self.total_env_steps / self.samples_per_iteration))
 
     def validate(self) -> None:
-        for name in ("num_envs", "unroll_length", "minibatch_size", "num_epochs", "total_env_steps"):
+        for name in ("num_envs", "unroll_length", "minibatch_size", "num_epochs", "total_env_steps", "bootstrap_group"):
             _positive(f"ppo.{name}", getattr(self, name))
         if self.samples_per_iteration % self.minibatch_size:
             raise ValueError(

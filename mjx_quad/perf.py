@@ -224,6 +224,7 @@ def bench_train(scene: str, backbone: str, overrides=(), iterations: int = 3, br
 
 def _breakdown(env, ac, cfg, state, iteration_s: float) -> dict:
     """Seconds per iteration in physics, depth, network forward (rollout) and the PPO update."""
+    from mjx_quad.ppo.rollout import values_where
     from mjx_quad.ppo.train_step import normalize_obs
 
     n, T = cfg.ppo.num_envs, cfg.ppo.unroll_length
@@ -246,8 +247,9 @@ def _breakdown(env, ac, cfg, state, iteration_s: float) -> dict:
         def body(s, k):
             nobs = normalize_obs(normalizer, s.obs, cfg.ppo.obs_clip)
             mean, log_std, v = ac.policy_value_apply(params, nobs)
-            v = v + ac.value_apply(params, normalize_obs(normalizer, s.final_obs, cfg.ppo.obs_clip))
             s = jax.vmap(env.step)(s, mean + jnp.exp(log_std) * jax.random.normal(k, mean.shape))
+            final = normalize_obs(normalizer, s.final_obs, cfg.ppo.obs_clip)  # as the rollout bootstraps
+            v = v + values_where(lambda o: ac.value_apply(params, o), final, s.truncated, cfg.ppo.bootstrap_group)
             return s, v.mean()
 
         return jax.lax.scan(body, s, jax.random.split(key, T))

@@ -83,3 +83,20 @@ def test_bad_sweep_arguments_raise():
         complexity.run(quick=True, token_counts=(0,))
     with pytest.raises(ValueError, match="unknown backbone"):
         complexity.run(quick=True, config=dataclasses.replace(ModelConfig(), backbone="rnn"))
+
+
+def test_complexity_table_tabulates_a_saved_result(result, results):
+    # The experiment script from the JSON `python -m mjx_quad.complexity --json` writes (the same
+    # measurement as this module's), and a file that is not one is refused in one line.
+    import complexity_table
+
+    saved = results / "complexity.json"
+    saved.write_text(json.dumps(result, default=str))
+    out = complexity_table.main(["--from-json", str(saved), "--out", str(results / "complexity")])
+    text = (out / "models.md").read_text()
+    assert "342,940" in text and "ssd_mamba2" in text
+    assert "mamba2_chunked" in (out / "scaling.md").read_text()
+    (results / "other.json").write_text("{}")
+    with pytest.raises(SystemExit):
+        complexity_table.main(["--from-json", str(results / "other.json"), "--out", str(results / "bad")])
+    assert not (results / "bad").exists()

@@ -274,6 +274,17 @@ def test_temporal_sequence_equals_step_by_step_rollout():
     np.testing.assert_allclose(np.asarray(mean_other[1, -1]), np.asarray(mean_seq[1, -1]), atol=2e-5)
 
 
+def outputs_and_grads(ac, params, obs):
+    """(mean, log_std, value) of `ac.policy_value_apply` and the gradients of a scalar of them."""
+
+    def loss(p):
+        mean, log_std, value = ac.policy_value_apply(p, obs)
+        return jnp.sum(jnp.sin(mean)) + jnp.sum(log_std) + jnp.sum(value**2), (mean, log_std, value)
+
+    (_, outputs), grads = jax.jit(jax.value_and_grad(loss, has_aux=True))(params)
+    return outputs, grads
+
+
 # Mamba2 fusion, attention fusion, and no fusion at all (the vision-only variants differ only in
 # dropping the proprio token); three, not five, to keep the CPU test time down.
 @pytest.mark.parametrize("backbone", ["ssd_mamba2", "transformer", "proprio_only"])
@@ -286,13 +297,8 @@ def test_fused_actor_critic_is_the_two_networks(backbone):
     fused = make_policy(dataclasses.replace(base, fused_actor_critic=True), *shapes)
     params = apart.init(jax.random.key(0))
     obs = random_obs(jax.random.key(1), 8, 10, (4, 16, 16))
-
-    def loss(ac, p):
-        mean, log_std, value = ac.policy_value_apply(p, obs)
-        return jnp.sum(jnp.sin(mean)) + jnp.sum(log_std) + jnp.sum(value**2), (mean, log_std, value)
-
-    (_, reference), grads_ref = jax.jit(jax.value_and_grad(functools.partial(loss, apart), has_aux=True))(params)
-    (_, outputs), grads = jax.jit(jax.value_and_grad(functools.partial(loss, fused), has_aux=True))(params)
+    reference, grads_ref = outputs_and_grads(apart, params, obs)
+    outputs, grads = outputs_and_grads(fused, params, obs)
     # Apart is the two networks called on their own (the reference path of evaluation).
     np.testing.assert_allclose(reference[0], apart.policy_apply(params, obs)[0], rtol=1e-6, atol=1e-7)
     np.testing.assert_allclose(reference[2], apart.value_apply(params, obs), rtol=1e-6, atol=1e-7)
@@ -301,3 +307,40 @@ def test_fused_actor_critic_is_the_two_networks(backbone):
     assert jax.tree.structure(grads) == jax.tree.structure(params)
     for (path, got), want in zip(jax.tree_util.tree_leaves_with_path(grads), jax.tree.leaves(grads_ref)):
         np.testing.assert_allclose(got, want, rtol=1e-3, atol=1e-6, err_msg=jax.tree_util.keystr(path))
+
+
+@pytest.mark.parametrize("backbone", ["ssd_mamba2", "proprio_only"])
+def test_shared_trunk_is_two_networks_with_tied_trunks(backbone):
+    # Reference: the two separate networks with the value network's trunk set to a copy of the
+    # policy's. The shared model must give their outputs, and, by the chain rule for tied weights,
+    # trunk gradients equal to the sum of both networks' trunk gradients.
+    shapes = (10, (4, 16, 16), 3)
+    base = ModelConfig(backbone=backbone, cnn_layers=SMOKE_CNN, matmul_precision="float32")
+    apart = make_policy(base, *shapes)
+    shared = make_policy(dataclasses.replace(base, shared_trunk=True), *shapes)
+    params = shared.init(jax.random.key(0))
+    assert set(params["value"]["network"]) == {"head"}  # the value network is its head alone
+    trunk = {k: v for k, v in params["policy"]["network"].items() if k != "head"}
+    tied = {"policy": params["policy"], "value": {"network": {**trunk, "head": params["value"]["network"]["head"]}}}
+    assert jax.tree.structure(tied) == jax.tree.structure(apart.init(jax.random.key(0)))
+    obs = random_obs(jax.random.key(1), 8, 10, (4, 16, 16))
+    want, grads_tied = outputs_and_grads(apart, tied, obs)
+    got, grads = outputs_and_grads(shared, params, obs)
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g, w, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(shared.value_apply(params, obs), want[2], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(shared.policy_apply(params, obs)[0], want[0], rtol=1e-5, atol=1e-6)
+    summed = jax.tree.map(lambda a, b: a + b, grads_tied["policy"]["network"], grads_tied["value"]["network"])
+    for name in trunk:
+        for (path, g), w in zip(jax.tree_util.tree_leaves_with_path(grads["policy"]["network"][name]),
+                                jax.tree.leaves(summed[name])):  # fmt: skip
+            np.testing.assert_allclose(g, w, rtol=1e-3, atol=1e-6, err_msg=name + jax.tree_util.keystr(path))
+    for (path, g), w in zip(jax.tree_util.tree_leaves_with_path(grads["value"]),
+                            jax.tree.leaves(grads_tied["value"]["network"]["head"])):  # fmt: skip
+        np.testing.assert_allclose(g, w, rtol=1e-3, atol=1e-6, err_msg=jax.tree_util.keystr(path))
+
+
+def test_shared_trunk_refuses_fused_and_temporal():
+    for other in ("fused_actor_critic", "temporal"):
+        with pytest.raises(ValueError, match=f"shared_trunk=True.*{other}=True|{other}=True.*shared_trunk"):
+            ModelConfig(shared_trunk=True, **{other: True}).validate()

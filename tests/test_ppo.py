@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -12,6 +13,7 @@ import pytest
 from mjx_quad.config import PPOConfig
 from mjx_quad.ppo.gae import compute_gae
 from mjx_quad.ppo.losses import Minibatch, gaussian_entropy, gaussian_log_prob, ppo_loss
+from mjx_quad.ppo.rollout import rollout, values_where
 
 R = jnp.array([[1.0], [2.0], [3.0]])
 V = jnp.array([[0.5], [0.6], [0.7]])
@@ -81,3 +83,69 @@ def test_ppo_loss_clips_the_ratio():
     g = jax.grad(lambda m: ppo_loss({"mean": m}, batch, policy_value_apply, cfg)[0])(jnp.float32(1.0))
     # d/dm [-(exp(-m^2/2) * 1) / 2] = m exp(-m^2/2) / 2
     assert float(g) == pytest.approx(ratio / 2, rel=1e-5)
+
+
+def test_values_where_evaluates_only_masked_rows_in_groups():
+    obs = {"x": jnp.arange(10.0)[:, None] * jnp.ones((10, 3))}
+    mask = jnp.array([1, 0, 1, 1, 0, 1, 1, 0, 1, 1], jnp.float32)  # 7 rows: three groups of 3
+    seen = []
+
+    def value(o):
+        seen.append(o["x"].shape[0])  # traced once: the group size
+        return jnp.sum(o["x"], axis=1) + 1.0
+
+    got = jax.jit(lambda o, m: values_where(value, o, m, 3))(obs, mask)
+    np.testing.assert_allclose(got, np.where(np.asarray(mask) > 0, 3 * np.arange(10.0) + 1.0, 0.0))
+    assert seen == [3]
+    np.testing.assert_allclose(values_where(value, obs, jnp.zeros(10), 4), np.zeros(10))
+
+
+class _Toy(NamedTuple):  # the fields of EnvState that a rollout reads
+    obs: dict
+    final_obs: dict
+    reward: jax.Array
+    done: jax.Array
+    truncated: jax.Array
+    metrics: dict
+    clock: jax.Array
+
+
+def test_feed_forward_rollout_bootstraps_like_a_value_pass_on_every_final_observation():
+    # A toy env whose episodes hit a time limit (4 steps) or terminate (x > 2.5): the rollout must
+    # give each transition the value of its true next observation, as a direct V(final_obs) does,
+    # with more truncations in one step than one bootstrap group holds.
+    batch, limit = 6, 4
+
+    def env_step(s, action):
+        x = s.obs["x"] + action
+        clock = s.clock + 1
+        terminated, truncated = x[:, 0] > 2.5, (clock >= limit) & ~(x[:, 0] > 2.5)
+        done = terminated | truncated
+        reset = {"x": jnp.zeros_like(x)}
+        obs = {"x": jnp.where(done[:, None], reset["x"], x)}
+        return _Toy(obs, {"x": x}, x[:, 0], done.astype(jnp.float32), truncated.astype(jnp.float32), {},
+                    jnp.where(done, 0, clock))  # fmt: skip
+
+    def value(obs, carry):
+        return jnp.tanh(obs["x"][:, 0]) * 3.0 + 0.5
+
+    def act(obs, key, agent):
+        action = jax.random.uniform(key, (obs["x"].shape[0], 1), maxval=1.0)
+        return action, jnp.zeros(obs["x"].shape[0]), value(obs, None), None
+
+    start = _Toy({"x": jnp.zeros((batch, 1))}, {"x": jnp.zeros((batch, 1))}, jnp.zeros(batch), jnp.zeros(batch),
+                 jnp.zeros(batch), {}, jnp.zeros(batch, jnp.int32))  # fmt: skip
+    (_, _), traj = jax.jit(lambda s, k: rollout(env_step, act, value, s, None, k, 9, bootstrap_group=2))(
+        start, jax.random.key(0)
+    )
+    # Reference: replay the same actions and take V(final_obs) of every step directly.
+    s, want = start, []
+    for t in range(9):
+        s = env_step(s, traj.action[t])
+        want.append(value(s.final_obs, None))
+    want = np.stack(want)
+    terminated = np.asarray(traj.done) * (1 - np.asarray(traj.truncated))
+    assert np.asarray(traj.truncated).sum(axis=1).max() > 2  # a step that needs several groups
+    assert terminated.sum() > 0
+    np.testing.assert_allclose(np.where(terminated > 0, 0.0, traj.next_value), np.where(terminated > 0, 0.0, want),
+                               rtol=1e-6)  # fmt: skip

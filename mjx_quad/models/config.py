@@ -65,6 +65,11 @@ class ModelConfig:
     # compiled step segfaults on XLA:CPU (jax 0.10.2), so RunConfig refuses that combination.
     # Temporal mode runs the two networks apart whatever this says.
     fused_actor_critic: bool = False
+    # One trunk (encoders and fusion layers) for both: its features feed a policy head and a value
+    # head, as the paper's Algorithm 1 (h_t = f_fuse(o_t) for pi_theta and V_phi) and its loss
+    # J(theta, phi) have it, so the value loss (times ppo.value_cost) trains the trunk too. Half the
+    # trunk work of two networks. Off by default: the reference code trains two networks.
+    shared_trunk: bool = False
 
     def validate(self) -> ModelConfig:
         """Raises ValueError (one line naming the field) on an invalid config; returns self."""
@@ -125,4 +130,10 @@ class ModelConfig:
             raise ValueError(
                 f"temporal=True carries SSM state across control steps for ssd_mamba2 only; backbone is {self.backbone!r}"
             )
+        if self.shared_trunk and self.fused_actor_critic:
+            raise ValueError(
+                "shared_trunk=True and fused_actor_critic=True: fusing stacks two trunks, a shared trunk has one; pick one"
+            )
+        if self.shared_trunk and self.temporal:
+            raise ValueError("shared_trunk=True with temporal=True: temporal policies keep two networks; pick one")
         return self

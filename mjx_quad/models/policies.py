@@ -7,7 +7,9 @@
 ssd_mamba2 fuses with Mamba2 layers (H = LN(Mamba2(H) + H)), transformer with post-norm
 self-attention layers; *_vision drop the proprio token (output mean(y_vis)); proprio_only feeds the
 proprio MLP features straight to the head. Policy and value are separate networks of the same
-architecture, as Brax PPO and the reference code.
+architecture, as Brax PPO and the reference code; with `shared_trunk` they are one trunk (encoders
+and fusion layers) feeding a policy head and a value head, as the paper's Algorithm 1 writes it
+(h_t = f_fuse(o_t) feeds both pi_theta(.|h_t) and V_phi(h_t)).
 """
 
 from __future__ import annotations
@@ -77,6 +79,7 @@ class BackboneNetwork(nn.Module):
     output_size: int
     final_scale: float
     hidden_only: bool = False  # stop before the head's output layer: (B, head_hidden[-1])
+    features_only: bool = False  # stop before the head: the fused features (B, F); no head parameters
 
     @nn.compact
     def __call__(self, obs: Obs, carry: tuple | None = None, start: jax.Array | None = None):
@@ -106,6 +109,8 @@ class BackboneNetwork(nn.Module):
                 features = jnp.concatenate([tokens[:, 0], tokens[:, 1:].mean(axis=1)], axis=-1)  # (B, 2d)
             else:
                 features = tokens.mean(axis=1)  # (B, d)
+        if self.features_only:
+            return features
         head = Head(c.head_hidden, self.output_size, self.final_scale, dtype, self.hidden_only, name="head")
         return head(features)
 
@@ -165,12 +170,14 @@ class ValueNetwork(nn.Module):
 
 
 class ActorCritic(NamedTuple):
-    """Pure functions of (params, obs); params = init(rng) = {"policy": ..., "value": ...}."""
+    """Pure functions of (params, obs); params = init(rng) = {"policy": ..., "value": ...}.
+    With config.shared_trunk, "value" holds only the value head: {"network": {"head": ...}}."""
 
     init: Callable[[jax.Array], Params]
     policy_apply: Callable[[Params, Obs], tuple[jax.Array, jax.Array]]  # -> mean (B, A), log_std (A,)
     value_apply: Callable[[Params, Obs], jax.Array]  # -> value (B,)
-    # Both at once -> (mean (B, A), log_std (A,), value (B,)); one vmapped trunk when
+    # Both at once -> (mean (B, A), log_std (A,), value (B,)); one trunk evaluation feeding both
+    # heads when config.shared_trunk, one vmapped trunk for both networks when
     # config.fused_actor_critic, else the two networks one after the other.
     policy_value_apply: Callable[[Params, Obs], tuple[jax.Array, jax.Array, jax.Array]]
     # Policy network's Mamba2 activations: {"layer_i": {"dt": (B, L, H), "B": (B, L, N),
@@ -200,6 +207,9 @@ def make_policy(
     policy = GaussianPolicy(config, action_size)
     value = ValueNetwork(config)
     trunk = BackboneNetwork(config, 1, 1.0, hidden_only=True)  # either network up to its output layer
+    # Shared trunk: the policy's own network, minus its head, gives the features both heads read.
+    features = BackboneNetwork(config, 1, 1.0, features_only=True)
+    value_head = Head(config.head_hidden, 1, 1.0, jnp.dtype(config.compute_dtype))
 
     def at_precision(fn: Callable) -> Callable:
         # The precision is recorded in each matmul/conv when traced, so backward passes inherit it.
@@ -241,19 +251,36 @@ def make_policy(
     def init(rng: jax.Array) -> Params:
         dummy = check({"proprio": jnp.zeros((1, proprio_size)), "depth": jnp.zeros((1, *depth_shape))})
         policy_rng, value_rng = jax.random.split(rng)
-        return {
-            "policy": policy.init(policy_rng, dummy)["params"],
-            "value": value.init(value_rng, dummy)["params"],
-        }
+        policy_params = policy.init(policy_rng, dummy)["params"]
+        if not config.shared_trunk:
+            return {"policy": policy_params, "value": value.init(value_rng, dummy)["params"]}
+        # The value network is its head alone; the trunk it reads lives in the policy's parameters,
+        # so a policy export stays whole and the policy optimiser (and its clip) owns the trunk.
+        head_input = features.apply({"params": trunk_params(policy_params)}, dummy)
+        return {"policy": policy_params, "value": {"network": {"head": value_head.init(value_rng, head_input)["params"]}}}
+
+    def trunk_params(policy_params) -> Params:  # the policy network without its head
+        return {k: v for k, v in policy_params["network"].items() if k != "head"}
+
+    def shared_value(params: Params, fused: jax.Array) -> jax.Array:  # features (B, F) -> value (B,)
+        return value_head.apply({"params": params["value"]["network"]["head"]}, fused)[:, 0]
 
     def policy_apply(params: Params, obs: Obs) -> tuple[jax.Array, jax.Array]:
         return policy.apply({"params": params["policy"]}, check(obs))
 
     def value_apply(params: Params, obs: Obs) -> jax.Array:
+        if config.shared_trunk:
+            return shared_value(params, features.apply({"params": trunk_params(params["policy"])}, check(obs)))
         return value.apply({"params": params["value"]}, check(obs))
 
     def policy_value_apply(params: Params, obs: Obs) -> tuple[jax.Array, jax.Array, jax.Array]:
         checked = check(obs)
+        if config.shared_trunk:
+            fused = features.apply({"params": trunk_params(params["policy"])}, checked)  # (B, F), once
+            head = params["policy"]["network"]["head"]
+            policy_head = Head(config.head_hidden, action_size, config.policy_init_scale, jnp.dtype(config.compute_dtype))
+            mean = policy_head.apply({"params": head}, fused)
+            return mean, params["policy"]["log_std"], shared_value(params, fused)
         if not config.fused_actor_critic or config.temporal:
             mean, log_std = policy.apply({"params": params["policy"]}, checked)
             return mean, log_std, value.apply({"params": params["value"]}, checked)

@@ -144,7 +144,9 @@ def make_iteration(env: QuadrupedEnv, ac: ActorCritic, cfg: RunConfig, num_shard
             v, _ = ac.value_sequence(params, one_step(obs), carry["value"], jnp.zeros((local_envs, 1), bool))
             return v[:, 0]
 
-        (env_state, agent), traj = rollout(env_step, act, value, env_state, state.agent, k_roll, ppo.unroll_length)
+        (env_state, agent), traj = rollout(
+            env_step, act, value, env_state, state.agent, k_roll, ppo.unroll_length, ppo.bootstrap_group
+        )
         advantage, target = compute_gae(
             traj.reward * ppo.reward_scaling, traj.value, traj.next_value, traj.done, traj.truncated,
             ppo.gamma, ppo.gae_lambda,
