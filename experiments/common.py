@@ -93,10 +93,9 @@ def evaluate_run(run_dir: Path, scene: str, episodes: int) -> dict:
     from mjx_quad.evaluate import evaluate
 
     cached = run_dir / "evaluations" / f"{scene}_{episodes}_episodes.json"
-    step = manager(run_dir).latest_step()
     if cached.exists():
         result = json.loads(cached.read_text())
-        if result.get("step") == step:
+        if result.get("step") == manager(run_dir).latest_step():
             return result
     result = evaluate(str(run_dir), scene, episodes=episodes)
     kept = {k: v for k, v in result.items() if k not in ("trajectory", "env_object")}

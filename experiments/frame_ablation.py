@@ -15,7 +15,7 @@ from pathlib import Path
 
 from common import PAPER_FRAMES, RESULTS, evaluate_run, parser, train_run, write_table
 
-from mjx_quad.config import from_json
+from mjx_quad.checkpoint import CheckpointError, read_config
 
 
 def reusable_four_frame_run(runs: Path, seeds: int) -> Path:
@@ -23,7 +23,10 @@ def reusable_four_frame_run(runs: Path, seeds: int) -> Path:
     run = runs / "ssd_mamba2"
     if not (run / "summary.json").exists():
         raise SystemExit(f"error: --runs {runs}: no finished run at {run} (baselines.py writes it)")
-    cfg = from_json((run / "config.json").read_text())
+    try:
+        cfg = read_config(run)
+    except CheckpointError as e:
+        raise SystemExit(f"error: --runs {runs}: {e}") from None
     found = (cfg.model.backbone, cfg.env.scene_name, cfg.env.depth.frames, cfg.train.num_seeds)
     if found != ("ssd_mamba2", "thin", 4, seeds):
         raise SystemExit(f"error: --runs {runs}: {run} is (backbone, scene, frames, seeds) = {found}; "

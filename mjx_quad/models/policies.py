@@ -207,9 +207,12 @@ def make_policy(
     policy = GaussianPolicy(config, action_size)
     value = ValueNetwork(config)
     trunk = BackboneNetwork(config, 1, 1.0, hidden_only=True)  # either network up to its output layer
-    # Shared trunk: the policy's own network, minus its head, gives the features both heads read.
-    features = BackboneNetwork(config, 1, 1.0, features_only=True)
-    value_head = Head(config.head_hidden, 1, 1.0, jnp.dtype(config.compute_dtype))
+    # Shared trunk: the policy's own network, minus its head, gives the features both heads read;
+    # the policy head is the one GaussianPolicy's network builds, applied on its own.
+    shared_trunk = BackboneNetwork(config, 1, 1.0, features_only=True)
+    dtype = jnp.dtype(config.compute_dtype)
+    policy_head = Head(config.head_hidden, action_size, config.policy_init_scale, dtype)
+    value_head = Head(config.head_hidden, 1, 1.0, dtype)
 
     def at_precision(fn: Callable) -> Callable:
         # The precision is recorded in each matmul/conv when traced, so backward passes inherit it.
@@ -256,11 +259,12 @@ def make_policy(
             return {"policy": policy_params, "value": value.init(value_rng, dummy)["params"]}
         # The value network is its head alone; the trunk it reads lives in the policy's parameters,
         # so a policy export stays whole and the policy optimiser (and its clip) owns the trunk.
-        head_input = features.apply({"params": trunk_params(policy_params)}, dummy)
+        head_input = shared_features(policy_params, dummy)
         return {"policy": policy_params, "value": {"network": {"head": value_head.init(value_rng, head_input)["params"]}}}
 
-    def trunk_params(policy_params) -> Params:  # the policy network without its head
-        return {k: v for k, v in policy_params["network"].items() if k != "head"}
+    def shared_features(policy_params, checked: Obs) -> jax.Array:  # obs -> fused features (B, F)
+        trunk_params = {k: v for k, v in policy_params["network"].items() if k != "head"}
+        return shared_trunk.apply({"params": trunk_params}, checked)
 
     def shared_value(params: Params, fused: jax.Array) -> jax.Array:  # features (B, F) -> value (B,)
         return value_head.apply({"params": params["value"]["network"]["head"]}, fused)[:, 0]
@@ -270,16 +274,14 @@ def make_policy(
 
     def value_apply(params: Params, obs: Obs) -> jax.Array:
         if config.shared_trunk:
-            return shared_value(params, features.apply({"params": trunk_params(params["policy"])}, check(obs)))
+            return shared_value(params, shared_features(params["policy"], check(obs)))
         return value.apply({"params": params["value"]}, check(obs))
 
     def policy_value_apply(params: Params, obs: Obs) -> tuple[jax.Array, jax.Array, jax.Array]:
         checked = check(obs)
         if config.shared_trunk:
-            fused = features.apply({"params": trunk_params(params["policy"])}, checked)  # (B, F), once
-            head = params["policy"]["network"]["head"]
-            policy_head = Head(config.head_hidden, action_size, config.policy_init_scale, jnp.dtype(config.compute_dtype))
-            mean = policy_head.apply({"params": head}, fused)
+            fused = shared_features(params["policy"], checked)  # (B, F), once for both heads
+            mean = policy_head.apply({"params": params["policy"]["network"]["head"]}, fused)
             return mean, params["policy"]["log_std"], shared_value(params, fused)
         if not config.fused_actor_critic or config.temporal:
             mean, log_std = policy.apply({"params": params["policy"]}, checked)
