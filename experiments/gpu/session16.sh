@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# A re-entrant queue over as many calls as the session allows (each call: TOTAL seconds, default 585).
+#  1. `bench train` of SSD-Mamba2 (same call, same card): the fused two-network loop (baseline), the
+#     shared trunk, the shared trunk with bf16 activations, and the shared trunk with 4 vmapped seeds.
+#     Skipped when runs/g16/bench.done exists (a warm machine keeps runs/) or SKIP_BENCH=1.
+#  2. Training runs on `thin` at the paper's 24.6 M steps, in order; each is resumed where the last
+#     call left it (runs/g16/NAME on a warm machine, else a carried unpacked export runs/carry/NAME):
+#       shared       SSD-Mamba2 with the shared trunk (does it learn as well as two networks?)
+#       transformer  Transformer Proprio-Vision, fused networks (experiment 1's missing baseline)
+#     Every run is exported to $OUT/NAME.tar.gz when its call ends (finished or not).
+#   run: TOTAL=585 bash experiments/gpu/session16.sh        carry: [".whl"] (plus "runs/carry" on a fresh machine)
+source experiments/gpu/setup.sh
+export XLA_FLAGS="--xla_gpu_experimental_enable_fusion_autotuner=false"
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/gpu.txt
+F() { grep -v -i -E "warp|^WARNING|absl|^\s*$"; }
+TOTAL=${TOTAL:-585}
+left() { [ $SECONDS -lt $((TOTAL - $1)) ]; }
+mkdir -p runs/g16
+BT() { left 110 && timeout 100 python3 -m mjx_quad.bench train --no-breakdown --backbones ssd_mamba2 --out $OUT/bench.jsonl "$@" 2>&1 | F | grep train/ | grep -v '^{'; }
+if [ ! -f runs/g16/bench.done ] && [ "${SKIP_BENCH:-0}" != 1 ]; then
+  BT model.fused_actor_critic=True
+  BT model.shared_trunk=True
+  BT model.shared_trunk=True model.compute_dtype=bfloat16
+  BT model.shared_trunk=True train.num_seeds=4
+  touch runs/g16/bench.done
+fi
+T="train.log_every=16 train.checkpoint_every=256 train.iterations_per_call=12"
+finished() { python3 -c "import json,sys; s=json.load(open('$1/summary.json')); sys.exit(0 if s['env_steps'] >= s['config']['ppo']['total_env_steps'] else 1)" 2>/dev/null; }
+queue() {  # NAME ARGS...
+  local name=$1; shift; local dir=runs/g16/$name
+  [ ! -d $dir ] && [ -d runs/carry/$name/checkpoints ] && cp -r runs/carry/$name $dir
+  finished $dir && return 0
+  left 200 || return 1
+  local limit=$((TOTAL - SECONDS - 90))  # leave compile (~60 s) and export (~25 s)
+  if [ -d $dir/checkpoints ]; then
+    timeout $((limit + 80)) python3 -m mjx_quad.train --run-dir $dir --resume --time-limit $limit 2>&1 | F | tee -a $OUT/train_$name.log | grep -E "resumed|compiled|done|limit|rror"
+  else
+    timeout $((limit + 80)) python3 -m mjx_quad.train --env thin --run-dir $dir --time-limit $limit $T "$@" 2>&1 | F | tee -a $OUT/train_$name.log | grep -E "compiled|done|limit|rror"
+  fi
+  python3 -m mjx_quad.checkpoint export $dir $OUT/$name.tar.gz 2>&1 | F | tail -1
+  finished $dir
+}
+queue shared --model ssd_mamba2 model.shared_trunk=True && \
+queue transformer --model transformer model.fused_actor_critic=True
+ls -la $OUT; echo "elapsed ${SECONDS}s"
