@@ -70,7 +70,8 @@ def memory_bytes_of(compiled) -> int:
     return int(stats.temp_size_in_bytes + stats.argument_size_in_bytes + stats.output_size_in_bytes)
 
 
-def _obs_spec(batch: int, proprio_size: int, depth_shape: tuple[int, int, int]) -> dict:
+def obs_spec(batch: int, proprio_size: int, depth_shape: tuple[int, int, int]) -> dict:
+    """Shapes of a (batch, ...) observation dict, for compiling without data."""
     return {
         "proprio": jax.ShapeDtypeStruct((batch, proprio_size), jnp.float32),
         "depth": jax.ShapeDtypeStruct((batch, *depth_shape), jnp.float32),
@@ -79,7 +80,7 @@ def _obs_spec(batch: int, proprio_size: int, depth_shape: tuple[int, int, int]) 
 
 def actor_forward(ac: ActorCritic, params: Any, proprio_size: int, depth_shape: tuple[int, int, int]):
     """(fn, args) of one single-observation actor forward, for FLOPs."""
-    return ac.policy_apply, ({"policy": params["policy"]}, _obs_spec(1, proprio_size, depth_shape))
+    return ac.policy_apply, ({"policy": params["policy"]}, obs_spec(1, proprio_size, depth_shape))
 
 
 def train_step(
@@ -100,7 +101,7 @@ def train_step(
 
     args = (
         params,
-        _obs_spec(minibatch, proprio_size, depth_shape),
+        obs_spec(minibatch, proprio_size, depth_shape),
         jax.ShapeDtypeStruct((minibatch, action_size), jnp.float32),
         jax.ShapeDtypeStruct((minibatch,), jnp.float32),
     )

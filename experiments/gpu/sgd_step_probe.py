@@ -15,6 +15,7 @@ import time
 import jax
 import jax.numpy as jnp
 
+from mjx_quad.complexity import PAPER_SIZES, flops_of, obs_spec
 from mjx_quad.config import PPOConfig
 from mjx_quad.models import BACKBONES, ModelConfig, make_policy
 from mjx_quad.ppo.losses import Minibatch, ppo_loss
@@ -23,21 +24,17 @@ VARIANTS = {"apart": {}, "fused": {"fused_actor_critic": True}, "shared": {"shar
 
 
 def probe(backbone: str, variant: str, minibatch: int) -> dict:
-    ac = make_policy(ModelConfig(backbone=backbone, **VARIANTS[variant]), 93, (4, 64, 64), 12)
+    proprio, depth, actions = PAPER_SIZES["proprio_size"], PAPER_SIZES["depth_shape"], PAPER_SIZES["action_size"]
+    ac = make_policy(ModelConfig(backbone=backbone, **VARIANTS[variant]), proprio, depth, actions)
     params = jax.eval_shape(ac.init, jax.random.key(0))
-
-    def spec(*shape):
-        return jax.ShapeDtypeStruct((minibatch, *shape), jnp.float32)
-
-    batch = Minibatch(obs={"proprio": spec(93), "depth": spec(4, 64, 64)}, action=spec(12),
-                      log_prob=spec(), advantage=spec(), target=spec())  # fmt: skip
+    per_sample = jax.ShapeDtypeStruct((minibatch,), jnp.float32)
+    batch = Minibatch(obs=obs_spec(minibatch, proprio, depth), action=jax.ShapeDtypeStruct((minibatch, actions), jnp.float32),
+                      log_prob=per_sample, advantage=per_sample, target=per_sample)  # fmt: skip
     grad = jax.grad(lambda p, b: ppo_loss(p, b, ac.policy_value_apply, PPOConfig())[0])
     t0 = time.perf_counter()
     compiled = jax.jit(grad).lower(params, batch).compile()
     entry = compiled.as_text().split("ENTRY", 1)[1]
-    cost = compiled.cost_analysis()
-    cost = cost[0] if isinstance(cost, list) else cost
-    return {"variant": variant, "gflop": cost["flops"] / 1e9,
+    return {"variant": variant, "gflop": flops_of(compiled) / 1e9,
             "kernels": len(re.findall(r"= \S+ fusion\(", entry)) + len(re.findall(r"custom-call\(", entry)),
             "compile_s": time.perf_counter() - t0}  # fmt: skip
 

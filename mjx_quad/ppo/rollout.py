@@ -72,13 +72,13 @@ def rollout(
     (default: the whole batch), plus once on the observations after the last step.
     """
     feed_forward = agent is None
+    group = bootstrap_group or env_state.truncated.shape[0]
 
     def one_step(carry, key):
         state, agent = carry
         action, log_prob, v, recurrent = act(state.obs, key, agent)
         next_state = env_step(state, action)
         if feed_forward:
-            group = bootstrap_group or next_state.truncated.shape[0]
             next_value = values_where(lambda o: value(o, None), next_state.final_obs, next_state.truncated, group)
         else:
             next_value = value(next_state.final_obs, recurrent)
