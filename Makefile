@@ -9,7 +9,7 @@ STAMP  := $(VENV)/.installed
 export XLA_PYTHON_CLIENT_PREALLOCATE := false
 export PYTHONUNBUFFERED := 1
 
-.PHONY: install test smoke-test lint bench clean
+.PHONY: install test test-slow smoke-test lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -19,10 +19,16 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# Unit tests, then the CPU end-to-end smoke run (train -> orbax checkpoint -> reload -> evaluate).
+# Unit tests and the CPU end-to-end smoke run (tests/test_smoke.py: train -> orbax checkpoint ->
+# reload -> evaluate), side by side on two workers. The slow tier is `make test-slow`.
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2 --dist loadfile tests
-	$(MAKE) smoke-test
+	$(PY) -m pytest -q -n 2 --dist loadfile -m "not slow" tests
+
+# The tools and end-to-end runs, each compiling a family of programs of its own: every paper
+# experiment in --quick mode, the complexity table, the depth benchmark, the temporal policy's
+# train -> evaluate -> load, and 1-vs-2-device training. .ci/run runs it after `make test`.
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -n 2 --dist loadfile -m slow tests
 
 smoke-test: $(STAMP)
 	$(PY) -m mjx_quad.train --env rugged --model ssd_mamba2 --preset smoke --run-dir runs/smoke --overwrite

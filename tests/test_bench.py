@@ -7,6 +7,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from mjx_quad import perf
 
 
@@ -15,6 +17,7 @@ def _bench(*args, cwd):
                           timeout=600)  # fmt: skip
 
 
+@pytest.mark.slow  # compiles the depth programs of ours and of vmap(mjx.ray) (~1.5 min of CPU)
 def test_depth_suite_pairs_ours_with_mjx_ray_and_report_rates_them(tmp_path):
     out = tmp_path / "b.jsonl"
     ran = _bench("depth", "--quick", "--scenes", "thin", "--out", str(out), cwd=tmp_path)

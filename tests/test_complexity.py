@@ -9,6 +9,8 @@ import pytest
 from mjx_quad import complexity
 from mjx_quad.models import BACKBONES, ModelConfig, make_policy
 
+pytestmark = pytest.mark.slow  # compiles a train step of each of the five backbones (~2.5 min of CPU)
+
 
 @pytest.fixture(scope="module")
 def result():

@@ -61,6 +61,21 @@ def test_shapes_dtypes_and_jit_vmap(thin):
     assert nxt.reward.shape == nxt.done.shape == (BATCH,)
 
 
+def test_one_compiled_step_serves_fresh_stepped_and_restored_states(thin):
+    # Same leaf types (weak types included) after reset, after a step, and after a round trip through
+    # numpy as a checkpoint restore makes: otherwise each kind of state compiles the step again.
+    env, reset, step = thin
+    keys = jax.random.split(jax.random.PRNGKey(0), BATCH)
+    fresh = jax.eval_shape(reset, keys)
+    stepped = jax.eval_shape(step, fresh, jax.ShapeDtypeStruct((BATCH, 12), jnp.float32))
+    restored = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), fresh)  # never weak
+
+    def types(tree):
+        return [(jax.tree_util.keystr(p), x.shape, x.dtype, x.weak_type) for p, x in jax.tree_util.tree_flatten_with_path(tree)[0]]
+
+    assert types(fresh) == types(stepped) == types(restored)
+
+
 def test_determinism_for_a_fixed_seed(thin):
     _, _, step = thin
     a, b = _reset(thin, seed=3), _reset(thin, seed=3)

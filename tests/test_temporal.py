@@ -6,9 +6,12 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from mjx_quad import checkpoint, train
 from mjx_quad.evaluate import evaluate
+
+pytestmark = pytest.mark.slow  # trains, evaluates and loads its own program family (~5 min of CPU)
 
 
 def test_temporal_policy_trains_evaluates_and_loads(tmp_path):

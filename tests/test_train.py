@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -17,8 +16,11 @@ from conftest import smoke_config
 
 from mjx_quad import checkpoint, train
 
-# Tiny, quick-to-compile run: flat ground, the blind MLP policy, 4 iterations of 8 envs x 8 steps.
-TINY = ("--env", "flat", "--model", "proprio_only", "--preset", "smoke", "train.checkpoint_every=2", "model.fused_actor_critic=True")
+# Tiny, quick-to-compile run: flat ground, the blind MLP policy, 4 iterations of 8 envs x 8 steps,
+# two per jitted call (so the run passes through a checkpoint mid-way, and the run that asks for
+# three per call falls back to this same compiled program).
+TINY = ("--env", "flat", "--model", "proprio_only", "--preset", "smoke", "train.checkpoint_every=2",
+        "model.fused_actor_critic=True", "train.iterations_per_call=2")  # fmt: skip
 
 
 def _cli(args, tmp_path):
@@ -169,16 +171,17 @@ def test_metrics_and_config_are_written(finished_run):
 
 
 def test_a_last_call_past_the_budget_keeps_only_the_budget(finished_run, tmp_path):
-    # 3 iterations per call do not divide a 4-iteration budget: the run uses 2 per call and ends
-    # where the 1-per-call run ended (same step count, normaliser fed the same samples).
+    # 3 iterations per call do not divide a 4-iteration budget (a second call of 3 would end at 6):
+    # the run uses 2 per call and ends exactly where the fixture's run ended, in the same state.
     run = tmp_path / "c"
     assert train.main(["--run-dir", str(run), *TINY, "train.iterations_per_call=3"]) == 0
     assert checkpoint.manager(run).latest_step() == checkpoint.manager(finished_run).latest_step() == 256
     rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
     assert [r["iteration"] for r in rows] == [1, 2, 3, 4] and rows[-1]["env_steps"] == 256
-    ours, reference = checkpoint.load_policy(run).normalizer, checkpoint.load_policy(finished_run).normalizer
-    for key in ("mean", "std"):
-        np.testing.assert_allclose(np.asarray(ours[key]), np.asarray(reference[key]), rtol=1e-5, atol=1e-6)
+    assert checkpoint.read_config(run).train.iterations_per_call == 2  # the fitted count, which --resume reuses
+    ours, reference = checkpoint.load_policy(run), checkpoint.load_policy(finished_run)
+    for a, b in zip(jax.tree.leaves((ours.params, ours.normalizer)), jax.tree.leaves((reference.params, reference.normalizer))):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_first_episodes_are_staggered_over_the_time_limit():
@@ -199,36 +202,6 @@ def test_first_episodes_are_staggered_over_the_time_limit():
     assert lengths[True].min() >= 0 and lengths[True].max() < limit
     assert len(np.unique(lengths[True])) > limit // 2  # 64 draws over 16 values cover most of them
     assert np.all(lengths[False] == 0)
-
-
-def _egl_renders() -> bool:
-    probe = ("import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\"1\"/></worldbody>"
-             "</mujoco>'); mujoco.Renderer(m, 8, 8)")  # fmt: skip
-    env = {**os.environ, "MUJOCO_GL": "egl"}
-    return subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, timeout=60).returncode == 0
-
-
-def test_evaluate_cli_writes_metrics_and_video(finished_run, tmp_path):
-    from PIL import Image
-
-    def evaluate(*args):
-        return subprocess.run([sys.executable, "-m", "mjx_quad.evaluate", "--checkpoint", str(finished_run), *args],
-                              cwd=tmp_path, capture_output=True, text=True, timeout=300)  # fmt: skip
-
-    bad = evaluate("--video", "clip.avi", "--json", "m.json")
-    assert bad.returncode == 2 and bad.stderr.strip().splitlines()[-1] == (
-        "error: --video 'clip.avi': unknown format; valid: .gif, .mp4")
-    assert not any(tmp_path.iterdir())  # nothing written
-    if not _egl_renders():
-        pytest.skip("no EGL: MuJoCo cannot render offscreen on this machine")
-    ok = evaluate("--env", "flat", "--episodes", "2", "--json", "m.json", "--video", "clip.gif")
-    assert ok.returncode == 0, ok.stderr
-    assert "Distance Moved (m)" in ok.stdout
-    metrics = json.loads((tmp_path / "m.json").read_text())
-    assert metrics["episodes"] == 2 and metrics["summary"]["distance"]["n"] == 1
-    gif = Image.open(tmp_path / "clip.gif")
-    assert gif.n_frames >= 2 and gif.size == (640, 320)  # third-person view beside the depth stack
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["clip.gif", "m.json"]  # no partial file left
 
 
 def test_exported_policy_loads_and_acts_like_the_run(finished_run, tmp_path):

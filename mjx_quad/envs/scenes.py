@@ -172,7 +172,7 @@ def poisson_disc(
         points = points.at[slot].set(jnp.where(ok, c, points[slot]))
         return (points, count + ok), None
 
-    far = jnp.full((n, 2), 1e6)
+    far = jnp.full((n, 2), 1e6, jnp.float32)  # typed: a weak-typed carry would make the layout weak
     (points, count), _ = jax.lax.scan(throw, (far, jnp.int32(0)), candidates)
     return points, jnp.arange(n) < count
 
@@ -226,7 +226,7 @@ def moving_velocities(rng: jax.Array, n: int, scene: SceneConfig) -> jax.Array:
     k_static, k_axis, k_sign = jax.random.split(rng, 3)
     static = jax.random.uniform(k_static, (n,)) < scene.moving_static_fraction
     axis = jax.random.bernoulli(k_axis, 0.5, (n,))
-    sign = jnp.where(jax.random.bernoulli(k_sign, 0.5, (n,)), 1.0, -1.0)
+    sign = jnp.where(jax.random.bernoulli(k_sign, 0.5, (n,)), 1.0, -1.0).astype(jnp.float32)
     speed = jnp.where(static, 0.0, scene.obstacle_speed) * sign
     return jnp.stack([jnp.where(axis, 0.0, speed), jnp.where(axis, speed, 0.0)], axis=-1)
 

@@ -1,0 +1,75 @@
+"""`make smoke-test` as tests, so it runs beside the other tests on the pytest workers (and shares
+the session's compilation cache) instead of after them: train ssd_mamba2 on rugged at the smoke
+preset's tiny sizes, write an orbax checkpoint, reload it and evaluate it from the command line,
+writing the evaluation's JSON (and video, where MuJoCo can render offscreen)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from types import SimpleNamespace
+
+import pytest
+
+
+def _cli(module: str, *args: str, cwd) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", module, *args], cwd=cwd, capture_output=True, text=True, timeout=900)
+
+
+def _egl_renders() -> bool:
+    probe = ("import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\"1\"/></worldbody>"
+             "</mujoco>'); mujoco.Renderer(m, 8, 8)")  # fmt: skip
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    return subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, timeout=60).returncode == 0
+
+
+def _evaluate_args(run) -> list[str]:
+    return ["mjx_quad.evaluate", "--checkpoint", str(run), "--env", "rugged", "--episodes", "4"]
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    root = tmp_path_factory.mktemp("smoke")
+    train = _cli("mjx_quad.train", "--env", "rugged", "--model", "ssd_mamba2", "--preset", "smoke", "--run-dir", "run",
+                 cwd=root)  # fmt: skip
+    assert train.returncode == 0, train.stderr[-3000:]
+    out = root / "eval"
+    out.mkdir()
+    video = _egl_renders()
+    evaluate = _cli(*_evaluate_args(root / "run"), "--json", "m.json", *(("--video", "clip.gif") if video else ()), cwd=out)
+    assert evaluate.returncode == 0, evaluate.stderr[-3000:]
+    return SimpleNamespace(run=root / "run", out=out, train=train, evaluate=evaluate, video=video)
+
+
+def test_smoke_run_trains_its_budget_and_checkpoints_it(smoke):
+    assert "compiled in" in smoke.train.stdout and "ETA" in smoke.train.stdout
+    summary = json.loads((smoke.run / "summary.json").read_text())
+    assert summary["env_steps"] == summary["config"]["ppo"]["total_env_steps"] > 0
+    steps = [int(p.name) for p in (smoke.run / "checkpoints").iterdir() if p.name.isdigit()]
+    assert max(steps) == summary["env_steps"]
+
+
+def test_evaluation_reloads_the_checkpoint_and_writes_its_metrics(smoke):
+    assert "Distance Moved (m)" in smoke.evaluate.stdout and "Return" in smoke.evaluate.stdout
+    metrics = json.loads((smoke.out / "m.json").read_text())
+    summary = json.loads((smoke.run / "summary.json").read_text())
+    assert metrics["episodes"] == 4 and metrics["env"] == "rugged" and metrics["step"] == summary["env_steps"]
+
+
+def test_evaluation_video_shows_the_robot_beside_its_depth(smoke):
+    if not smoke.video:
+        pytest.skip("no EGL: MuJoCo cannot render offscreen on this machine")
+    from PIL import Image
+
+    gif = Image.open(smoke.out / "clip.gif")
+    assert gif.n_frames >= 2 and gif.size == (640, 320)  # third-person view beside the depth stack
+    assert sorted(p.name for p in smoke.out.iterdir()) == ["clip.gif", "m.json"]  # no partial file left
+
+
+def test_unknown_video_format_fails_at_once_and_writes_nothing(smoke, tmp_path):
+    bad = _cli(*_evaluate_args(smoke.run), "--video", "clip.avi", "--json", "m.json", cwd=tmp_path)
+    assert bad.returncode == 2
+    assert bad.stderr.strip().splitlines()[-1] == "error: --video 'clip.avi': unknown format; valid: .gif, .mp4"
+    assert not any(tmp_path.iterdir())
