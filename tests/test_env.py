@@ -6,9 +6,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import BATCH, env_and_fns
+from conftest import BATCH, env_and_fns, smoke_config
 
-from mjx_quad.envs import make_env, robot
+from mjx_quad.envs import ENVS, make_env, robot
 from mjx_quad.envs.randomize import nominal_params
 
 SCENE = "thin"
@@ -61,13 +61,15 @@ def test_shapes_dtypes_and_jit_vmap(thin):
     assert nxt.reward.shape == nxt.done.shape == (BATCH,)
 
 
-def test_one_compiled_step_serves_fresh_stepped_and_restored_states(thin):
+@pytest.mark.parametrize("scene", sorted(ENVS))
+def test_one_compiled_step_serves_fresh_stepped_and_restored_states(scene):
     # Same leaf types (weak types included) after reset, after a step, and after a round trip through
     # numpy as a checkpoint restore makes: otherwise each kind of state compiles the step again.
-    env, reset, step = thin
+    # Traced only (eval_shape), so every scene's layout sampler is covered without a compile.
+    env = make_env(scene, smoke_config(scene).env)
     keys = jax.random.split(jax.random.PRNGKey(0), BATCH)
-    fresh = jax.eval_shape(reset, keys)
-    stepped = jax.eval_shape(step, fresh, jax.ShapeDtypeStruct((BATCH, 12), jnp.float32))
+    fresh = jax.eval_shape(jax.vmap(env.reset), keys)
+    stepped = jax.eval_shape(jax.vmap(env.step), fresh, jax.ShapeDtypeStruct((BATCH, 12), jnp.float32))
     restored = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), fresh)  # never weak
 
     def types(tree):

@@ -40,22 +40,21 @@ def smoke(tmp_path_factory):
     video = _egl_renders()
     evaluate = _cli(*_evaluate_args(root / "run"), "--json", "m.json", *(("--video", "clip.gif") if video else ()), cwd=out)
     assert evaluate.returncode == 0, evaluate.stderr[-3000:]
-    return SimpleNamespace(run=root / "run", out=out, train=train, evaluate=evaluate, video=video)
+    summary = json.loads((root / "run" / "summary.json").read_text())
+    return SimpleNamespace(run=root / "run", out=out, train=train, summary=summary, evaluate=evaluate, video=video)
 
 
 def test_smoke_run_trains_its_budget_and_checkpoints_it(smoke):
     assert "compiled in" in smoke.train.stdout and "ETA" in smoke.train.stdout
-    summary = json.loads((smoke.run / "summary.json").read_text())
-    assert summary["env_steps"] == summary["config"]["ppo"]["total_env_steps"] > 0
+    assert smoke.summary["env_steps"] == smoke.summary["config"]["ppo"]["total_env_steps"] > 0
     steps = [int(p.name) for p in (smoke.run / "checkpoints").iterdir() if p.name.isdigit()]
-    assert max(steps) == summary["env_steps"]
+    assert max(steps) == smoke.summary["env_steps"]
 
 
 def test_evaluation_reloads_the_checkpoint_and_writes_its_metrics(smoke):
     assert "Distance Moved (m)" in smoke.evaluate.stdout and "Return" in smoke.evaluate.stdout
     metrics = json.loads((smoke.out / "m.json").read_text())
-    summary = json.loads((smoke.run / "summary.json").read_text())
-    assert metrics["episodes"] == 4 and metrics["env"] == "rugged" and metrics["step"] == summary["env_steps"]
+    assert metrics["episodes"] == 4 and metrics["env"] == "rugged" and metrics["step"] == smoke.summary["env_steps"]
 
 
 def test_evaluation_video_shows_the_robot_beside_its_depth(smoke):
