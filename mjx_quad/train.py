@@ -5,6 +5,7 @@
     python -m mjx_quad.train --preset smoke --env rugged        # tiny CPU run
     python -m mjx_quad.train --run-dir runs/x --resume          # continue a stopped run
     python -m mjx_quad.train --run-dir unpacked_export --resume # ... or an exported one, elsewhere
+    python -m mjx_quad.train --coordinator host0:1234 --num-processes 2 --process-id 0   # multi-host
 
 Any config field can be overridden as section.field=value, e.g. `ppo.entropy_cost=0.01
 env.depth.frames=8`; see mjx_quad/config.py for every field. Progress goes to the console, to
@@ -25,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mjx_quad import distributed
 from mjx_quad.config import PRESETS, SCENES, RunConfig, apply_overrides, to_dict, with_scene
 from mjx_quad.models.config import BACKBONES
 from mjx_quad.xla_flags import apply_default_xla_flags
@@ -48,6 +50,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="delete an existing run directory first")
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
                    help="stop cleanly (final checkpoint) after this much training wall-clock")  # fmt: skip
+    p.add_argument("--coordinator", default=None, metavar="HOST:PORT",
+                   help="train across processes with jax.distributed: process 0's address (the same in every "
+                   "process), or 'auto' to read the cluster (SLURM, Open MPI); the run dir must be shared")
+    p.add_argument("--num-processes", type=int, default=None, help="processes in the run (with --coordinator)")
+    p.add_argument("--process-id", type=int, default=None, help="this process's index, 0..N-1 (with --coordinator)")
     p.add_argument("--preset", default="paper", help=f"base settings: {', '.join(PRESETS)} (default paper)")
     p.add_argument("overrides", nargs="*", metavar="section.field=value", help="config overrides")
     return p
@@ -83,6 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_intermixed_args(argv)  # key=value overrides may sit between options
     try:
         config = resolve_config(args)
+        distributed.initialize(args.coordinator, args.num_processes, args.process_id)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -115,8 +123,10 @@ def main(argv: list[str] | None = None) -> int:
     elif args.resume:
         print(f"error: --resume: run directory {run_dir} does not exist", file=sys.stderr)
         return 2
-    if args.overwrite and run_dir.exists():
+    distributed.barrier("run_dir_checked")  # every process checked it before any process changes it
+    if args.overwrite and run_dir.exists() and distributed.is_primary():
         shutil.rmtree(run_dir)
+    distributed.barrier("run_dir_cleared")
     return train(config, run_dir, resume=args.resume, time_limit=args.time_limit)
 
 
@@ -172,12 +182,19 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False, time_limit: fl
     init, chunk = _programs(config)
     seed_keys = jax.vmap(jax.random.PRNGKey)(np.arange(tr.seed, tr.seed + tr.num_seeds))
 
-    checkpoint.write_config(run_dir, config)
+    # Several processes (jax.distributed) train one run: process 0 alone prints and writes the run's
+    # files; every process takes part in the training program and in each checkpoint.
+    primary = distributed.is_primary()
+    say = print if primary else lambda *a, **k: None
+    if primary:
+        checkpoint.write_config(run_dir, config)
+    distributed.barrier("config_written")
     mngr = checkpoint.manager(run_dir, keep=tr.keep_checkpoints)
-    print(f"mjx_quad: {config.model.backbone} on {config.env.scene_name}, {ppo.num_envs} envs x {ppo.unroll_length} "
+    processes = f", {jax.process_count()} processes" if jax.process_count() > 1 else ""
+    say(f"mjx_quad: {config.model.backbone} on {config.env.scene_name}, {ppo.num_envs} envs x {ppo.unroll_length} "
           f"steps = {ppo.samples_per_iteration:,} samples/iteration, {ppo.num_iterations} iterations "
           f"({ppo.num_iterations * ppo.samples_per_iteration:,} env steps), {tr.num_seeds} seed(s), "
-          f"device {jax.devices()[0].device_kind}, run dir {run_dir}", flush=True)  # fmt: skip
+          f"{jax.device_count()} x {jax.devices()[0].device_kind}{processes}, run dir {run_dir}", flush=True)  # fmt: skip
 
     t0 = time.perf_counter()
     if config in _COMPILED:
@@ -187,18 +204,18 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False, time_limit: fl
         _COMPILED[config] = compiled
     if resume and mngr.latest_step() is not None:
         state, step, whole = checkpoint.restore_state(run_dir, state, config)
-        print(f"resumed from checkpoint at {step:,} env steps"
+        say(f"resumed from checkpoint at {step:,} env steps"
               + ("" if whole else " (learner only: parameters, optimiser, normaliser, RNG; environments reset)"), flush=True)  # fmt: skip
     compile_s = time.perf_counter() - t0
-    print(f"compiled in {compile_s:.1f} s (init + training step)", flush=True)
+    say(f"compiled in {compile_s:.1f} s (init + training step)", flush=True)
 
-    writer = SummaryWriter(str(run_dir / "tb"))
+    writer = SummaryWriter(str(run_dir / "tb")) if primary else None
     log_path = run_dir / "metrics.jsonl"
     iteration = start_iteration = int(np.asarray(state.iteration)[0])
-    _truncate_log(log_path, start_iteration)
+    if primary:
+        _truncate_log(log_path, start_iteration)
     per_call = tr.iterations_per_call
     train_s, last = 0.0, {}
-    history = []
     try:
         while iteration < ppo.num_iterations:
             t_call = time.perf_counter()
@@ -207,38 +224,42 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False, time_limit: fl
             elapsed = time.perf_counter() - t_call
             train_s += elapsed
             iteration += per_call
-            if float(np.max(metrics["nonfinite"])) > 0:
-                print(f"error: non-finite loss or parameters at iteration {iteration}; training stopped, the last "
+            if float(np.max(metrics["nonfinite"])) > 0:  # metrics are global: every process stops here
+                say(f"error: non-finite loss or parameters at iteration {iteration}; training stopped, the last "
                       f"good checkpoint in {run_dir / checkpoint.CHECKPOINT_SUBDIR} is intact", file=sys.stderr)  # fmt: skip
                 return 3
             env_steps = iteration * ppo.samples_per_iteration
             sps = per_call * ppo.samples_per_iteration * tr.num_seeds / elapsed
             last = {k: np.asarray(v[-1]) for k, v in metrics.items()}
-            with open(log_path, "a") as f:
-                for i in range(per_call):
-                    row = {"iteration": iteration - per_call + i + 1,
-                           "env_steps": (iteration - per_call + i + 1) * ppo.samples_per_iteration,
-                           "env_steps_per_s": sps} | {k: np.asarray(v[i]).tolist() for k, v in metrics.items()}  # fmt: skip
-                    f.write(json.dumps(row) + "\n")
-                    history.append(row)
-            for k, v in last.items():
-                writer.add_scalar(k, float(np.mean(v)), env_steps)
-            writer.add_scalar("perf/env_steps_per_s", sps, env_steps)
+            if primary:
+                with open(log_path, "a") as f:
+                    for i in range(per_call):
+                        row = {"iteration": iteration - per_call + i + 1,
+                               "env_steps": (iteration - per_call + i + 1) * ppo.samples_per_iteration,
+                               "env_steps_per_s": sps} | {k: np.asarray(v[i]).tolist() for k, v in metrics.items()}  # fmt: skip
+                        f.write(json.dumps(row) + "\n")
+                for k, v in last.items():
+                    writer.add_scalar(k, float(np.mean(v)), env_steps)
+                writer.add_scalar("perf/env_steps_per_s", sps, env_steps)
             if iteration % tr.log_every < per_call or iteration >= ppo.num_iterations:
                 eta = (ppo.num_iterations - iteration) * train_s / max(1, iteration - start_iteration)
-                print(_progress(iteration, ppo.num_iterations, env_steps, sps, last, train_s, eta), flush=True)
+                say(_progress(iteration, ppo.num_iterations, env_steps, sps, last, train_s, eta), flush=True)
             if iteration % tr.checkpoint_every < per_call or iteration >= ppo.num_iterations:
                 checkpoint.save(mngr, state, config)
-            if time_limit is not None and train_s >= time_limit:
-                print(f"time limit of {time_limit:.0f} s reached at iteration {iteration}", flush=True)
+            # Process 0's clock decides, so that every process stops after the same call.
+            if time_limit is not None and distributed.agree(train_s >= time_limit):
+                say(f"time limit of {time_limit:.0f} s reached at iteration {iteration}", flush=True)
                 break
     finally:
-        writer.close()
+        if writer is not None:
+            writer.close()
     if mngr.latest_step() is None or mngr.latest_step() < int(np.asarray(state.env_steps)[0]):
         checkpoint.save(mngr, state, config)
-    print(f"done: compile {compile_s:.1f} s, train {train_s:.1f} s, "
+    say(f"done: compile {compile_s:.1f} s, train {train_s:.1f} s, "
           f"{ppo.samples_per_iteration * iteration * tr.num_seeds / max(train_s, 1e-9):,.0f} env steps/s overall; "
           f"checkpoint {run_dir / checkpoint.CHECKPOINT_SUBDIR}", flush=True)  # fmt: skip
+    if not primary:
+        return 0
     _final_table(last)
     checkpoint.write_text_atomic(run_dir / "summary.json", json.dumps({
         "compile_s": compile_s, "train_s": train_s, "iterations": iteration, "env_steps": iteration * ppo.samples_per_iteration,

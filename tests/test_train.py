@@ -42,6 +42,12 @@ def _cli(args, tmp_path):
         (["--resume"], "error: --resume: run directory"),
         (["--num-seeds", "2", "model.fused_actor_critic=True"],
          "error: model.fused_actor_critic=True with train.num_seeds=2: the vmapped seeds"),
+        (["--coordinator", "host0"], "error: --coordinator='host0' must be HOST:PORT (port 1-65535) or 'auto'"),
+        (["--coordinator", "host0:1234", "--num-processes", "2", "--process-id", "2"],
+         "error: --process-id=2 must be in 0..1 (--num-processes=2)"),
+        (["--coordinator", "host0:1234", "--num-processes", "2"],
+         "error: --coordinator=host0:1234 needs --num-processes N and --process-id I"),
+        (["--process-id", "1"], "error: --num-processes and --process-id need --coordinator HOST:PORT"),
     ],
 )
 def test_bad_input_fails_with_one_clear_line_and_writes_nothing(args, message, tmp_path):

@@ -87,7 +87,9 @@ class QuadrupedEnv:
         self.grid = terrain.terrain_grid(self.scene) if self.scene.terrain == "rugged" else None
 
         self.mj_model = scenes.build_model(self.scene, full=False)
-        self.mjx_model = mjx.put_model(self.mj_model)
+        # This process's own device: mjx's default, jax.devices()[0], belongs to process 0 when
+        # training spans several processes (jax.distributed), and others cannot read it.
+        self.mjx_model = mjx.put_model(self.mj_model, device=jax.local_devices()[0])
         self._full_model = scenes.build_model(self.scene, full=True)
         m = self.mj_model
 

@@ -4,9 +4,10 @@ multi-device wrapper.
     rollout (all envs, `unroll_length` steps)  ->  GAE  ->  `num_epochs` x shuffled minibatch SGD
     ->  update the observation normaliser  ->  advance the curriculum (via env_steps)
 
-`make_train_chunk` vmaps the iteration over seeds, shards environments and minibatches over local
-devices with `shard_map` (gradients and statistics averaged across them), fuses
-`iterations_per_call` iterations in a `lax.scan`, and jits the lot: one XLA program per call.
+`make_train_chunk` vmaps the iteration over seeds, shards environments and minibatches over all
+devices (those of every process under `jax.distributed`) with `shard_map` (gradients and
+statistics averaged across them), fuses `iterations_per_call` iterations in a `lax.scan`, and jits
+the lot: one XLA program per call.
 """
 
 from __future__ import annotations
@@ -251,12 +252,12 @@ def make_train_chunk(env: QuadrupedEnv, ac: ActorCritic, cfg: RunConfig, devices
     """Returns (init_fn, chunk_fn): `init_fn(seed_keys (S, 2)) -> state` and the jitted
     `chunk_fn(state) -> (state, metrics)` running `train.iterations_per_call` iterations of every
     seed. Leaves of `state` have a leading seed axis S; metrics are (iterations, S)."""
-    devices = list(devices or jax.local_devices())
+    devices = list(devices or jax.devices())  # every process's devices under jax.distributed
     num_shards = len(devices)
     if cfg.ppo.num_envs % num_shards or cfg.ppo.minibatch_size % num_shards:
         raise ValueError(
             f"ppo.num_envs={cfg.ppo.num_envs} and ppo.minibatch_size={cfg.ppo.minibatch_size} must be "
-            f"divisible by the number of devices ({num_shards})"
+            f"divisible by the number of devices ({num_shards}{' over all processes' if jax.process_count() > 1 else ''})"
         )
     per_seed = jax.vmap(make_iteration(env, ac, cfg, num_shards))
 
