@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -50,11 +51,15 @@ def _cli(args, tmp_path):
         (["--process-id", "1"], "error: --num-processes and --process-id need --coordinator HOST:PORT"),
     ],
 )
-def test_bad_input_fails_with_one_clear_line_and_writes_nothing(args, message, tmp_path):
-    result = _cli(["--run-dir", "out", *args], tmp_path)
-    assert result.returncode == 2
-    lines = [line for line in result.stderr.splitlines() if line.strip()]
-    assert lines and lines[-1].startswith(message), result.stderr
+def test_bad_input_fails_with_one_clear_line_and_writes_nothing(args, message, tmp_path, monkeypatch, capsys):
+    # In this process (each case fails before any device work; a subprocess would cost ~6 s of
+    # imports): `python -m mjx_quad.train` exits with what main returns.
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))  # main appends its defaults
+    assert train.main(["--run-dir", "out", *args]) == 2
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith(message), err
     assert not (tmp_path / "out").exists()
 
 
