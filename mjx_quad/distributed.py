@@ -15,8 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
+# jax is imported inside the functions, as in train.py: the CLI's argument errors then fail before
+# jax and its backends load.
 
-def parse_address(coordinator: str) -> None:
+
+def _check_address(coordinator: str) -> None:
     """Raises ValueError (one line) unless `coordinator` is HOST:PORT with a port in 1..65535."""
     host, sep, port = coordinator.rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
@@ -38,7 +41,7 @@ def initialize(coordinator: str | None, num_processes: int | None, process_id: i
                              "--num-processes and --process-id")  # fmt: skip
         jax.distributed.initialize()
         return
-    parse_address(coordinator)
+    _check_address(coordinator)
     if num_processes is None or process_id is None:
         raise ValueError(f"--coordinator={coordinator} needs --num-processes N and --process-id I")
     if num_processes < 1:

@@ -188,7 +188,7 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False, time_limit: fl
     say = print if primary else lambda *a, **k: None
     if primary:
         checkpoint.write_config(run_dir, config)
-    distributed.barrier("config_written")
+    distributed.barrier("config_written")  # no process writes checkpoint shards into a dir without its config
     mngr = checkpoint.manager(run_dir, keep=tr.keep_checkpoints)
     processes = f", {jax.process_count()} processes" if jax.process_count() > 1 else ""
     say(f"mjx_quad: {config.model.backbone} on {config.env.scene_name}, {ppo.num_envs} envs x {ppo.unroll_length} "

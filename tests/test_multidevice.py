@@ -12,6 +12,8 @@ import jax
 import numpy as np
 import pytest
 
+from mjx_quad import checkpoint
+
 pytestmark = pytest.mark.slow  # four programs compiled in a 2-device subprocess (~5 min of CPU)
 
 
@@ -40,8 +42,6 @@ def test_two_processes_train_as_one_process_with_two_devices(tmp_path):
     """`--coordinator` (jax.distributed, two CPU processes of one device each, gloo collectives)
     runs the same sharded program as one process with two devices: the same parameters and metrics,
     one set of run files written by process 0, and a checkpoint any single process can load."""
-    from mjx_quad import checkpoint
-
     base = dict(os.environ, JAX_PLATFORMS="cpu")
     base.pop("XLA_FLAGS", None)
     train = [sys.executable, "-m", "mjx_quad.train", *RUN]
