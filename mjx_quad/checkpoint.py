@@ -111,6 +111,9 @@ def _checkpoint_root(path: Path) -> tuple[Path, int | None]:
     path = Path(path).absolute()
     if not path.exists():
         raise CheckpointError(f"checkpoint path {path} does not exist")
+    if not path.is_dir():
+        hint = f"; unpack an export first (tar -xzf {path.name} -C DIR) and pass DIR" if path.name.endswith(".tar.gz") else ""
+        raise CheckpointError(f"checkpoint path {path} is a file, not a run directory or checkpoint step{hint}")
     if (path / CHECKPOINT_SUBDIR).is_dir():
         return path / CHECKPOINT_SUBDIR, None
     if path.name.isdigit() and (path / "meta").exists():

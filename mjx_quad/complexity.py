@@ -350,8 +350,8 @@ def _token_counts(text: str) -> tuple[int, ...]:
 
 
 def main(argv: Sequence[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="tiny sweep, for a CPU (under a minute)")
+    parser = argparse.ArgumentParser(prog="python -m mjx_quad.complexity", description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="tiny sweep, for a CPU (about a minute and a half on 2 cores)")
     parser.add_argument("--json", metavar="PATH", help="also write the result as JSON")
     parser.add_argument("--tokens", type=_token_counts, help="sweep token counts, e.g. 17,65,257,1025")
     parser.add_argument("--batch", type=int, help="sweep batch size")

@@ -46,22 +46,25 @@ def build_parser() -> argparse.ArgumentParser:
 def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, seeds: int | None = None,
              max_steps: int | None = None, deterministic: bool = True, randomize: bool = False,
              eval_seed: int = 1234, record: bool = False) -> dict:  # fmt: skip
-    """Runs the evaluation; returns {"per_seed": [...], "summary": {...}, "trajectory": ... if record}."""
+    """Runs the evaluation; returns {"per_seed": [...], "summary": {...}, "spread": "seeds" or "episodes",
+    "trajectory": ... if record}. Each metric is {"mean", "std", "n"}: per seed over its episodes; in the
+    summary over seeds, or over episodes when there is one seed."""
     import jax
 
     from mjx_quad.checkpoint import load_policy
 
+    for flag, value in (("--episodes", episodes), ("--seeds", seeds), ("--max-steps", max_steps)):
+        if value is not None and value <= 0:
+            raise ValueError(f"{flag}={value} must be > 0")
+    if env_name is not None and env_name not in SCENES:
+        raise ValueError(f"unknown env {env_name!r}; valid: {', '.join(SCENES)}")
     first = load_policy(checkpoint, 0, deterministic)
     train_cfg = first.config
     env_name = env_name or train_cfg.env.scene_name
-    if env_name not in SCENES:
-        raise ValueError(f"unknown env {env_name!r}; valid: {', '.join(SCENES)}")
-    if episodes <= 0:
-        raise ValueError(f"--episodes={episodes} must be > 0")
     env_cfg = dataclasses.replace(train_cfg.env, scene_name=env_name, scene=SCENES[env_name])
     # Keep the trained robot and camera; evaluate on the named scene at its full obstacle density.
     env_cfg = apply_overrides(env_cfg, [f"randomization.enabled={randomize}", "curriculum.enabled=False"])
-    steps = max_steps or env_cfg.termination.episode_length
+    steps = env_cfg.termination.episode_length if max_steps is None else max_steps
     if steps > env_cfg.termination.episode_length:
         raise ValueError(f"--max-steps={steps} exceeds the episode length {env_cfg.termination.episode_length}")
     num_seeds = seeds or train_cfg.train.num_seeds
@@ -78,11 +81,15 @@ def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, s
         per_seed.append(_summarise(totals, env))
         if record and s == 0:
             trajectory = {"state0": state0, "frames": frames}
-    summary = {k: _mean_std([p[k]["mean"] for p in per_seed if p[k]["mean"] is not None])
-               for k in per_seed[0]}  # fmt: skip
+    # Over seeds the spread is that of the per-seed means (the paper's 10-seed tables); one seed has
+    # no spread over seeds, so its summary keeps the spread over episodes.
+    spread = "seeds" if num_seeds > 1 else "episodes"
+    summary = per_seed[0] if num_seeds == 1 else {
+        k: _mean_std([p[k]["mean"] for p in per_seed if p[k]["mean"] is not None]) for k in per_seed[0]}  # fmt: skip
     out = {"checkpoint": str(checkpoint), "step": first.step, "train_env": train_cfg.env.scene_name, "env": env_name,
            "backbone": train_cfg.model.backbone, "episodes": episodes, "seeds": num_seeds, "steps": steps,
-           "deterministic": deterministic, "randomize": randomize, "per_seed": per_seed, "summary": summary}  # fmt: skip
+           "deterministic": deterministic, "randomize": randomize, "per_seed": per_seed, "spread": spread,
+           "summary": summary}  # fmt: skip
     if record:
         out["trajectory"] = trajectory
         out["env_object"] = env
@@ -178,7 +185,9 @@ def format_table(result: dict) -> str:
 
     def cell(k):
         v = s[k]
-        return "--" if v["mean"] is None else f"{v['mean']:.2f} +/- {v['std']:.2f}"
+        if v["mean"] is None:
+            return "--"
+        return f"{v['mean']:.2f}" if v["n"] == 1 else f"{v['mean']:.2f} +/- {v['std']:.2f}"  # one value: no spread
 
     head = f"{result['backbone']} trained on {result['train_env']}, evaluated on {result['env']} " \
            f"({result['seeds']} seed(s) x {result['episodes']} episodes, {result['steps']} steps, " \
@@ -187,7 +196,8 @@ def format_table(result: dict) -> str:
             ("Distance Moved (m)", cell("distance")), ("Spheres collected", cell("spheres")),
             ("Fall rate", cell("fall_rate")), ("Episode length", cell("episode_length"))]  # fmt: skip
     width = max(len(r[0]) for r in rows)
-    note = "(mean +/- std over seeds of the per-seed episode means; Collision Times over episodes with >= 1 collision)"
+    over = "over seeds of the per-seed episode means" if result["spread"] == "seeds" else "over episodes"
+    note = f"(mean +/- std {over}; Collision Times over episodes with >= 1 collision)"
     return "\n".join([head, *(f"  {a:<{width}}  {b}" for a, b in rows), note])
 
 
@@ -278,6 +288,9 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         # Headless offscreen rendering; MuJoCo picks its GL backend when first imported (not yet here).
         os.environ.setdefault("MUJOCO_GL", "egl")
+    if args.json and not Path(args.json).resolve().parent.is_dir():  # checked before minutes of evaluation
+        print(f"error: --json {args.json!r}: directory {str(Path(args.json).parent)!r} does not exist", file=sys.stderr)
+        return 2
 
     try:
         result = evaluate(args.checkpoint, args.env, args.episodes, args.seeds, args.max_steps, args.deterministic,

@@ -285,7 +285,7 @@ def bench_latency(backbone: str, repeats: int = 200) -> dict:
 
 
 def print_table(records: list[dict]) -> None:
-    rows = [(r["name"], str(r["batch"]), f"{r['figure']:,.1f}", r["unit"], f"{r.get('compile_s', float('nan')):.1f}",
+    rows = [(r["name"], str(r["batch"]), f"{r['figure']:,.1f}", r["unit"], f"{r['compile_s']:.1f}" if "compile_s" in r else "",
              f"{r['ratio_ours_over_baseline']:.1f}x" if "ratio_ours_over_baseline" in r else "") for r in records]  # fmt: skip
     head = ("measurement", "batch", "figure", "unit", "compile s", "vs baseline")
     widths = [max(len(x) for x in col) for col in zip(head, *rows)]

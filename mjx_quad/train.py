@@ -78,6 +78,8 @@ def resolve_config(args: argparse.Namespace) -> RunConfig:
             flags.append(f"{field}={value}")
     if args.seed is not None:
         flags.append(f"train.seed={args.seed}")
+    if args.time_limit is not None and not args.time_limit > 0:  # `not >` also rejects nan
+        raise ValueError(f"--time-limit={args.time_limit} must be > 0 seconds")
     config = apply_overrides(config, flags + list(args.overrides))
     if config.model.backbone == "proprio_only" and config.env.depth.enabled:
         # The blind baseline never looks: skip ray casting (observations keep their shape, zeros).
@@ -101,6 +103,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.resume and args.overwrite:
         print("error: --resume and --overwrite exclude each other", file=sys.stderr)
         return 2
+    if run_dir.exists() and not run_dir.is_dir():
+        print(f"error: --run-dir {run_dir} is a file, not a directory", file=sys.stderr)
+        return 2
     if run_dir.exists() and not args.overwrite:
         saved_path = run_dir / checkpoint.CONFIG_FILE
         if not args.resume:
@@ -120,6 +125,10 @@ def main(argv: list[str] | None = None) -> int:
                       "resume without settings or use a new --run-dir", file=sys.stderr)  # fmt: skip
                 return 2
             config = saved
+        else:  # a resumable run always holds its config, written before anything else
+            print(f"error: --resume: {run_dir} holds no mjx_quad run (no {checkpoint.CONFIG_FILE}); "
+                  "name a run directory or an unpacked export", file=sys.stderr)  # fmt: skip
+            return 2
     elif args.resume:
         print(f"error: --resume: run directory {run_dir} does not exist", file=sys.stderr)
         return 2

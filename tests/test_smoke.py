@@ -55,6 +55,9 @@ def test_evaluation_reloads_the_checkpoint_and_writes_its_metrics(smoke):
     assert "Distance Moved (m)" in smoke.evaluate.stdout and "Return" in smoke.evaluate.stdout
     metrics = json.loads((smoke.out / "m.json").read_text())
     assert metrics["episodes"] == 4 and metrics["env"] == "rugged" and metrics["step"] == smoke.summary["env_steps"]
+    # One seed: the table's spread is over its 4 episodes (a spread over one seed is always 0).
+    assert metrics["spread"] == "episodes" and metrics["summary"] == metrics["per_seed"][0]
+    assert metrics["summary"]["return"]["n"] == 4 and "(mean +/- std over episodes;" in smoke.evaluate.stdout
 
 
 def test_evaluation_video_shows_the_robot_beside_its_depth(smoke):
@@ -72,3 +75,34 @@ def test_unknown_video_format_fails_at_once_and_writes_nothing(smoke, tmp_path):
     assert bad.returncode == 2
     assert bad.stderr.strip().splitlines()[-1] == "error: --video 'clip.avi': unknown format; valid: .gif, .mp4"
     assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--json", "nodir/m.json"], "error: --json 'nodir/m.json': directory 'nodir' does not exist"),
+        (["--max-steps", "0"], "error: --max-steps=0 must be > 0"),
+        (["--episodes", "-2"], "error: --episodes=-2 must be > 0"),
+        (["--env", "mars"], "error: unknown env 'mars'; valid: thin, rugged, sphere, flat, moving"),
+    ],
+)
+def test_bad_evaluation_input_fails_before_evaluating_and_writes_nothing(smoke, args, message, tmp_path, monkeypatch,
+                                                                         capsys):  # fmt: skip
+    from mjx_quad import evaluate
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))  # main appends its defaults
+    assert evaluate.main(["--checkpoint", str(smoke.run), *args]) == 2
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert lines == [lines[0]] and lines[0].startswith(message), lines
+    assert not any(tmp_path.iterdir())
+
+
+def test_an_export_archive_as_checkpoint_says_to_unpack_it(smoke, tmp_path, monkeypatch, capsys):
+    from mjx_quad import checkpoint, evaluate
+
+    archive = checkpoint.export_policy(smoke.run, tmp_path / "policy.tar.gz")
+    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
+    assert evaluate.main(["--checkpoint", str(archive)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: checkpoint path ") and "is a file" in err and "tar -xzf policy.tar.gz" in err, err

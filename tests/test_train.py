@@ -41,6 +41,8 @@ def _cli(args, tmp_path):
         (["env.depth.height=abc"], "error: config field 'env.depth.height': cannot use 'abc'"),
         (["--preset", "huge"], "error: unknown preset 'huge'; valid: paper, smoke"),
         (["--resume"], "error: --resume: run directory"),
+        (["--time-limit", "-1"], "error: --time-limit=-1.0 must be > 0 seconds"),
+        (["--time-limit", "nan"], "error: --time-limit=nan must be > 0 seconds"),
         (["--num-seeds", "2", "model.fused_actor_critic=True"],
          "error: model.fused_actor_critic=True with train.num_seeds=2: the vmapped seeds"),
         (["--coordinator", "host0"], "error: --coordinator='host0' must be HOST:PORT (port 1-65535) or 'auto'"),
@@ -70,6 +72,23 @@ def test_run_dir_of_another_run_is_refused(tmp_path):
     assert result.returncode == 2 and "holds another run's config" in result.stderr
     result = _cli(["--run-dir", "out", *TINY], tmp_path)
     assert result.returncode == 2 and "is not empty" in result.stderr
+
+
+@pytest.mark.parametrize("resume", [True, False])
+def test_a_directory_that_holds_no_run_is_left_untouched(resume, tmp_path, monkeypatch, capsys):
+    # --resume on a folder of the user's (no config.json) must not start a fresh run inside it.
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "todo.txt").write_text("mine")
+    (tmp_path / "file").write_text("mine")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
+    assert train.main(["--run-dir", "notes", *(["--resume"] if resume else [])]) == 2
+    assert train.main(["--run-dir", "file", "--resume"]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    first = "error: --resume: notes holds no mjx_quad run (no config.json)" if resume else \
+        "error: run directory notes is not empty"  # fmt: skip
+    assert err[0].startswith(first) and err[1] == "error: --run-dir file is a file, not a directory", err
+    assert sorted(p.name for p in (tmp_path / "notes").iterdir()) == ["todo.txt"]
 
 
 @pytest.fixture(scope="module")
