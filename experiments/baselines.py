@@ -15,11 +15,14 @@ from common import (
     PAPER,
     QUICK_BACKBONES,
     RESULTS,
+    backbone_list,
     evaluate_run,
     fmt,
     learning_curves,
+    output_dir,
     parser,
     plot_curves,  # fmt: skip
+    positive_int,
     train_run,
     write_table,
 )
@@ -27,13 +30,16 @@ from common import (
 
 def main(argv=None) -> Path:
     p = parser(__doc__)
-    p.add_argument("--seeds", type=int, default=10)
-    p.add_argument("--backbones", default=None, help="comma-separated subset")
-    p.add_argument("--total-steps", type=int, default=None, help="default: the paper's 24.6 M")
-    p.add_argument("--episodes", type=int, default=32)
+    # Every argument is checked here, before the first backbone trains (even where --quick then
+    # ignores it): a bad value would otherwise surface only in training or evaluation, much later.
+    p.add_argument("--seeds", type=positive_int, default=10)
+    p.add_argument("--backbones", type=backbone_list, default=None,
+                   help=f"comma-separated subset of {', '.join(BACKBONES)}")  # fmt: skip
+    p.add_argument("--total-steps", type=positive_int, default=None, help="default: the paper's 24.6 M")
+    p.add_argument("--episodes", type=positive_int, default=32)
     args = p.parse_args(argv)
-    out = Path(args.out or RESULTS / "baselines")
-    backbones = args.backbones.split(",") if args.backbones else (QUICK_BACKBONES if args.quick else BACKBONES)
+    out = output_dir(args.out, RESULTS / "baselines")
+    backbones = args.backbones or (QUICK_BACKBONES if args.quick else BACKBONES)
     seeds, episodes = (2, 4) if args.quick else (args.seeds, args.episodes)
     rows, curves, results = [], {}, {}
     for backbone in backbones:

@@ -8,9 +8,11 @@ import csv
 import json
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
+from mjx_quad.cli import positive_int  # noqa: F401  (the experiments' argparse type, re-exported)
 from mjx_quad.xla_flags import apply_default_xla_flags
 
 ROOT = Path(__file__).resolve().parent
@@ -53,6 +55,74 @@ BACKBONES = ("proprio_only", "transformer_vision", "mamba2_vision", "transformer
 QUICK_BACKBONES = ("ssd_mamba2",)
 
 
+class UsageError(SystemExit):
+    """Bad input: exits with code 2 (argparse's), and its str() is the message (what tests match)."""
+
+    def __init__(self, message: str):
+        super().__init__(2)
+        self.message = message
+
+    def __str__(self) -> str:
+        return self.message
+
+
+def fail(message: str) -> NoReturn:
+    """The one `error: ...` line on stderr, then exit code 2: for bad input found after parsing,
+    before anything is trained, evaluated or written."""
+    print(f"error: {message}", file=sys.stderr)
+    raise UsageError(message)
+
+
+def backbone_list(text: str) -> tuple[str, ...]:
+    """argparse type: comma-separated names from BACKBONES, each once; checked whole before any
+    backbone trains, so a typo in the last name does not cost the first one's training."""
+    names = tuple(text.split(","))
+    unknown = [n for n in names if n not in BACKBONES]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown backbone {unknown[0]!r} in {text!r}; valid: {', '.join(BACKBONES)}")
+    if len(set(names)) < len(names):
+        raise argparse.ArgumentTypeError(f"{text!r} names a backbone twice")
+    return names
+
+
+def output_dir(value: str | None, default: Path) -> Path:
+    """--out (or `default`), refused at once when it is an existing file: the tables would fail on
+    it only after the training or measuring. The directory itself is made when a table is written."""
+    out = Path(value) if value else default
+    if out.exists() and not out.is_dir():
+        fail(f"--out {out} is a file, not a directory")
+    return out
+
+
+def backbone_runs(runs: Path, scene: str = "thin") -> list[str]:
+    """The backbones of the finished runs in `runs` (baselines.py's runs directory: runs/<backbone>),
+    sorted; each checked, from its config.json, to be a run of that backbone trained on `scene`,
+    since the tables label each row by its folder's name and `scene`. Anything else fails at once."""
+    from mjx_quad.checkpoint import CONFIG_FILE, CheckpointError, read_config
+
+    expected = f"expected {runs}/<backbone> with {CONFIG_FILE} and summary.json, <backbone> in {', '.join(BACKBONES)}"
+    if not runs.is_dir():
+        fail(f"--runs {runs} is not a directory of runs ({expected}); run experiments/baselines.py first")
+    if (runs / CONFIG_FILE).exists():
+        fail(f"--runs {runs} is one run, not a directory of runs; {expected}")
+    found = sorted(d for d in runs.iterdir() if (d / CONFIG_FILE).exists() or (d / "summary.json").exists())
+    if not found:
+        fail(f"--runs {runs} holds no runs; {expected}")
+    for run in found:
+        if run.name not in BACKBONES:
+            fail(f"--runs {runs}: run folder {run} is not named after a backbone; {expected}")
+        if not (run / "summary.json").exists():
+            fail(f"--runs {runs}: {run} has no summary.json (its training did not finish)")
+        try:
+            cfg = read_config(run)
+        except CheckpointError as e:
+            fail(f"--runs {runs}: {e}")
+        if (cfg.model.backbone, cfg.env.scene_name) != (run.name, scene):
+            fail(f"--runs {runs}: {run} is a {cfg.model.backbone!r} run trained on {cfg.env.scene_name!r}; "
+                 f"need {run.name!r} trained on {scene!r}")  # fmt: skip
+    return [run.name for run in found]
+
+
 def parser(description: str) -> argparse.ArgumentParser:
     apply_default_xla_flags()  # every experiment builds its parser first, before any device use
     p = argparse.ArgumentParser(description=description)
@@ -76,7 +146,7 @@ def train_run(run_dir: Path, scene: str, backbone: str, seeds: int, quick: bool,
             "--run-dir", str(run_dir), "--overwrite"]  # fmt: skip
     if quick:
         args += ["--preset", "smoke"]
-    if total_steps:
+    if total_steps is not None:  # 0 is refused by train, not read as "the default"
         args += ["--total-steps", str(total_steps)]
     code = train.main(args + list(extra))
     if code != 0:

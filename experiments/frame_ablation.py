@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from common import PAPER_FRAMES, RESULTS, evaluate_run, parser, train_run, write_table
+from common import PAPER_FRAMES, RESULTS, evaluate_run, fail, output_dir, parser, positive_int, train_run, write_table
 
 from mjx_quad.checkpoint import CheckpointError, read_config
 
@@ -22,32 +22,33 @@ def reusable_four_frame_run(runs: Path, seeds: int) -> Path:
     """runs/ssd_mamba2, checked to be a finished 4-frame SSD-Mamba2 run on thin with `seeds` seeds."""
     run = runs / "ssd_mamba2"
     if not (run / "summary.json").exists():
-        raise SystemExit(f"error: --runs {runs}: no finished run at {run} (baselines.py writes it)")
+        fail(f"--runs {runs}: no finished run at {run} (baselines.py writes it)")
     try:
         cfg = read_config(run)
     except CheckpointError as e:
-        raise SystemExit(f"error: --runs {runs}: {e}") from None
+        fail(f"--runs {runs}: {e}")
     found = (cfg.model.backbone, cfg.env.scene_name, cfg.env.depth.frames, cfg.train.num_seeds)
     if found != ("ssd_mamba2", "thin", 4, seeds):
-        raise SystemExit(f"error: --runs {runs}: {run} is (backbone, scene, frames, seeds) = {found}; "
-                         f"need ('ssd_mamba2', 'thin', 4, {seeds})")  # fmt: skip
+        fail(f"--runs {runs}: {run} is (backbone, scene, frames, seeds) = {found}; "
+             f"need ('ssd_mamba2', 'thin', 4, {seeds})")  # fmt: skip
     return run
 
 
 def main(argv=None) -> Path:
     p = parser(__doc__)
-    p.add_argument("--seeds", type=int, default=10)
-    p.add_argument("--total-steps", type=int, default=None)
-    p.add_argument("--episodes", type=int, default=32)
+    p.add_argument("--seeds", type=positive_int, default=10)
+    p.add_argument("--total-steps", type=positive_int, default=None)
+    p.add_argument("--episodes", type=positive_int, default=32)
     p.add_argument("--runs", default=None, help="baselines.py's runs directory: reuse its ssd_mamba2 run as the 4-frame row")
     args = p.parse_args(argv)
-    out = Path(args.out or RESULTS / "frame_ablation")
+    out = output_dir(args.out, RESULTS / "frame_ablation")
     frames_list, scenes = ((4, 2), ("thin",)) if args.quick else ((4, 8, 16), ("thin", "rugged", "sphere"))
     seeds, episodes = (2, 4) if args.quick else (args.seeds, args.episodes)
+    reused = reusable_four_frame_run(Path(args.runs), seeds) if args.runs else None  # checked before any training
     rows, results = [], {}
     for frames in frames_list:
-        if frames == 4 and args.runs:
-            run = reusable_four_frame_run(Path(args.runs), seeds)
+        if frames == 4 and reused:
+            run = reused
         else:
             run = train_run(out / "runs" / f"frames{frames}", "thin", "ssd_mamba2", seeds, args.quick, frames=frames,
                             total_steps=args.total_steps)  # fmt: skip

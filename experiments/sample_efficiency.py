@@ -7,24 +7,36 @@ final return.
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import numpy as np
-from common import RESULTS, learning_curves, parser, plot_curves, write_table
+from common import RESULTS, fail, learning_curves, output_dir, parser, plot_curves, positive_int, write_table
+
+
+def fraction(text: str) -> float:
+    """argparse type: a fraction of the best final return, in (0, 1]."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value <= 1:  # also refuses nan
+        raise argparse.ArgumentTypeError(f"{text!r} must be a number in (0, 1]")
+    return value
 
 
 def main(argv=None) -> Path:
     p = parser(__doc__)
     p.add_argument("--runs", default=None)
-    p.add_argument("--fraction", type=float, default=0.5, help="threshold as a fraction of the best final return")
-    p.add_argument("--smooth", type=int, default=10, help="iterations per trailing window of the curves (1: raw)")
+    p.add_argument("--fraction", type=fraction, default=0.5, help="threshold: this fraction of the best final return")
+    p.add_argument("--smooth", type=positive_int, default=10, help="iterations per trailing window (1: raw)")
     args = p.parse_args(argv)
     runs = Path(args.runs or RESULTS / "baselines" / "runs")
-    out = Path(args.out or RESULTS / "sample_efficiency")
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(args.out, RESULTS / "sample_efficiency")
     names = sorted(d.name for d in runs.iterdir() if (d / "metrics.jsonl").exists()) if runs.is_dir() else []
     if not names:
-        raise SystemExit(f"error: no runs with metrics.jsonl in {runs}; run experiments/baselines.py first")
+        fail(f"--runs {runs}: no runs in it (expected {runs}/<name>/metrics.jsonl); run experiments/baselines.py first")
+    out.mkdir(parents=True, exist_ok=True)  # only now: refused input leaves no empty --out behind
     ret = {n: learning_curves(runs / n, "episode/return", args.smooth) for n in names}
     dist = {n: learning_curves(runs / n, "episode/distance", args.smooth) for n in names}
     coll = {n: learning_curves(runs / n, "episode/collisions", args.smooth) for n in names}

@@ -11,10 +11,20 @@ import json
 from pathlib import Path
 
 import numpy as np
-from common import RESULTS, parser
+from common import RESULTS, fail, output_dir, parser, positive_int
 
 
 def main(argv=None) -> Path:
+    p = parser(__doc__)  # first: bad arguments fail before jax and the environments load
+    p.add_argument("--checkpoint", default=None, help="an ssd_mamba2 run (default: the baselines' run)")
+    p.add_argument("--envs", type=positive_int, default=64)
+    p.add_argument("--steps", type=positive_int, default=50, help="policy steps before the observations are taken")
+    args = p.parse_args(argv)
+    out = output_dir(args.out, RESULTS / "selectivity")
+    ckpt = Path(args.checkpoint or RESULTS / "baselines" / "runs" / "ssd_mamba2")
+    if not ckpt.exists():  # the commonest slip, refused before the environments load
+        fail(f"--checkpoint {ckpt} does not exist (an ssd_mamba2 run directory or checkpoint step)")
+
     import jax
     import jax.numpy as jnp
     import matplotlib
@@ -22,20 +32,23 @@ def main(argv=None) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from mjx_quad.checkpoint import load_policy
+    from mjx_quad.checkpoint import CONFIG_FILE, CheckpointError, load_policy, read_config
     from mjx_quad.envs import make_env
 
-    p = parser(__doc__)
-    p.add_argument("--checkpoint", default=None, help="an ssd_mamba2 run (default: the baselines' run)")
-    p.add_argument("--envs", type=int, default=64)
-    p.add_argument("--steps", type=int, default=50, help="policy steps before the observations are taken")
-    args = p.parse_args(argv)
-    out = Path(args.out or RESULTS / "selectivity")
-    out.mkdir(parents=True, exist_ok=True)
-    ckpt = Path(args.checkpoint or RESULTS / "baselines" / "runs" / "ssd_mamba2")
-    policy = load_policy(ckpt)
-    if policy.config.model.backbone not in ("ssd_mamba2", "mamba2_vision"):
-        raise SystemExit(f"error: {ckpt} is a {policy.config.model.backbone!r} policy; need ssd_mamba2 or mamba2_vision")
+    mamba = ("ssd_mamba2", "mamba2_vision")  # the backbones with a dt, B, C and gate to show
+
+    def refuse_other(backbone: str) -> None:
+        if backbone not in mamba:
+            fail(f"--checkpoint {ckpt} is a {backbone!r} policy; need {' or '.join(mamba)}")
+
+    try:
+        if (ckpt / CONFIG_FILE).is_file():  # a run directory: its config names the backbone before any restore
+            refuse_other(read_config(ckpt).model.backbone)
+        policy = load_policy(ckpt)
+    except CheckpointError as e:
+        fail(f"--checkpoint {ckpt}: {e}")
+    refuse_other(policy.config.model.backbone)  # a checkpoint step directory's, known only once restored
+    out.mkdir(parents=True, exist_ok=True)  # only now: a refused checkpoint leaves no empty --out behind
     n, steps = (4, 3) if args.quick else (args.envs, args.steps)
     env = make_env(policy.config.env.scene_name, policy.config.env)
 

@@ -9,19 +9,17 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from common import PAPER, RESULTS, evaluate_run, fmt, parser, write_table
+from common import PAPER, RESULTS, backbone_runs, evaluate_run, fmt, output_dir, parser, positive_int, write_table
 
 
 def main(argv=None) -> Path:
     p = parser(__doc__)
     p.add_argument("--runs", default=None, help="directory of the baselines' run directories")
-    p.add_argument("--episodes", type=int, default=32)
+    p.add_argument("--episodes", type=positive_int, default=32)
     args = p.parse_args(argv)
     runs = Path(args.runs or RESULTS / "baselines" / "runs")
-    out = Path(args.out or RESULTS / "zero_shot")
-    if not runs.is_dir():
-        raise SystemExit(f"error: no baseline runs in {runs}; run experiments/baselines.py first")
-    backbones = sorted(d.name for d in runs.iterdir() if (d / "summary.json").exists())
+    out = output_dir(args.out, RESULTS / "zero_shot")
+    backbones = backbone_runs(runs, "thin")  # the tables say "trained on thin" and look up the paper's row by name
     if args.quick:
         backbones = backbones[:1]
     episodes = 4 if args.quick else args.episodes

@@ -12,32 +12,12 @@ import json
 import os
 import sys
 
+from mjx_quad.cli import names, output_file_problem, positive_int, positive_ints
 from mjx_quad.xla_flags import apply_default_xla_flags
 
 SUITES = ("env", "depth", "model", "train", "latency", "all", "report")
 SCENES = ("thin", "rugged", "sphere", "flat", "moving")
 BACKBONES = ("ssd_mamba2", "transformer", "transformer_vision", "mamba2_vision", "proprio_only")
-
-
-def _ints(text: str) -> list[int]:
-    try:
-        values = [int(x) for x in text.split(",") if x]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
-    if not values or min(values) <= 0:
-        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
-    return values
-
-
-def _names(valid: tuple[str, ...]):
-    def parse(text: str) -> list[str]:
-        names = [x for x in text.split(",") if x]
-        for name in names:
-            if name not in valid:
-                raise argparse.ArgumentTypeError(f"unknown name {name!r}; valid: {', '.join(valid)}")
-        return names
-
-    return parse
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,10 +26,10 @@ def main(argv: list[str] | None = None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     p.add_argument("suite", choices=SUITES)
     p.add_argument("--quick", action="store_true", help="tiny sizes (CPU smoke check of the suite)")
-    p.add_argument("--envs", type=_ints, default=None, help="batch sizes, e.g. 1024,4096,8192")
-    p.add_argument("--scenes", type=_names(SCENES), default=None, help="comma-separated scenes")
-    p.add_argument("--backbones", type=_names(BACKBONES), default=None, help="comma-separated backbones")
-    p.add_argument("--steps", type=int, default=20, help="env steps per timed program (env suite)")
+    p.add_argument("--envs", type=positive_ints, default=None, help="batch sizes, e.g. 1024,4096,8192")
+    p.add_argument("--scenes", type=names(SCENES), default=None, help="comma-separated scenes")
+    p.add_argument("--backbones", type=names(BACKBONES), default=None, help="comma-separated backbones")
+    p.add_argument("--steps", type=positive_int, default=20, help="env steps per timed program (env suite)")
     p.add_argument("--no-baseline", action="store_true", help="skip vmap(mjx.ray) in the depth suite")
     p.add_argument("--no-breakdown", action="store_true", help="train suite: skip the time breakdown")
     p.add_argument("--out", default=None, help="also append the JSON lines to this file")
@@ -57,6 +37,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="config overrides section.field=value applied to every run; for report, the JSON-lines files")  # fmt: skip
     p.add_argument("--md", default=None, help="report: write the Markdown table to this file")
     args = p.parse_intermixed_args(argv)  # key=value overrides may follow options
+    for flag, path in (("--out", args.out), ("--md", args.md)):
+        if problem := output_file_problem(flag, path):
+            p.error(problem)
     if args.suite == "report":
         # `bench report FILE.jsonl ... [--md OUT]`: the targets next to saved measurements.
         from mjx_quad import perf
@@ -65,7 +48,10 @@ def main(argv: list[str] | None = None) -> int:
         missing = [x for x in paths if not os.path.isfile(x)]
         if not paths or missing:
             p.error(f"report needs JSON-lines files written by --out; not found: {missing or '(none given)'}")
-        table = perf.report(paths)
+        try:
+            table = perf.report(paths)
+        except ValueError as err:
+            p.error(str(err))
         print(table, end="")
         if args.md:
             from mjx_quad.checkpoint import write_text_atomic
@@ -77,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     from mjx_quad import perf
 
     try:  # a bad override fails now, in one line, not after minutes of other measurements
-        perf.run_config("thin", list(args.overrides))
+        perf.run_config("thin", list(args.overrides)).validate()
     except ValueError as err:
         p.error(str(err))
     quick = args.quick

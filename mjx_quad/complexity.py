@@ -26,6 +26,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
+from mjx_quad.cli import output_file_problem, positive_int, positive_ints
 from mjx_quad.models import BACKBONES, ActorCritic, Mamba2, ModelConfig, TransformerLayer, make_policy
 
 PAPER_SIZES = dict(proprio_size=93, depth_shape=(4, 64, 64), action_size=12)
@@ -340,27 +341,21 @@ def format_report(result: dict) -> str:
     )
 
 
-def _token_counts(text: str) -> tuple[int, ...]:
-    try:
-        return tuple(int(t) for t in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"--tokens must be comma-separated ints, e.g. 17,65,257; got {text!r}"
-        ) from None
-
-
 def main(argv: Sequence[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(prog="python -m mjx_quad.complexity", description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="tiny sweep, for a CPU (about a minute and a half on 2 cores)")
     parser.add_argument("--json", metavar="PATH", help="also write the result as JSON")
-    parser.add_argument("--tokens", type=_token_counts, help="sweep token counts, e.g. 17,65,257,1025")
-    parser.add_argument("--batch", type=int, help="sweep batch size")
+    parser.add_argument("--tokens", type=positive_ints, help="sweep token counts, e.g. 17,65,257,1025")
+    parser.add_argument("--batch", type=positive_int, help="sweep batch size")
     args = parser.parse_args(argv)
+    if problem := output_file_problem("--json", args.json):
+        parser.error(problem)
     result = run(quick=args.quick, token_counts=args.tokens, batch=args.batch)
     print(format_report(result))
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(result, f, indent=2)
+        from mjx_quad.checkpoint import write_text_atomic
+
+        write_text_atomic(args.json, json.dumps(result, indent=2))
     return result
 
 

@@ -16,10 +16,10 @@ import functools
 import json
 import os
 import sys
-from pathlib import Path
 
 import numpy as np
 
+from mjx_quad.cli import output_file_problem
 from mjx_quad.config import SCENES, apply_overrides
 from mjx_quad.xla_flags import apply_default_xla_flags
 
@@ -283,14 +283,12 @@ def main(argv: list[str] | None = None) -> int:
         if not args.video.endswith(VIDEO_FORMATS):
             print(f"error: --video {args.video!r}: unknown format; valid: {', '.join(VIDEO_FORMATS)}", file=sys.stderr)
             return 2
-        if not Path(args.video).resolve().parent.is_dir():
-            print(f"error: --video {args.video!r}: directory {str(Path(args.video).parent)!r} does not exist", file=sys.stderr)
-            return 2
         # Headless offscreen rendering; MuJoCo picks its GL backend when first imported (not yet here).
         os.environ.setdefault("MUJOCO_GL", "egl")
-    if args.json and not Path(args.json).resolve().parent.is_dir():  # checked before minutes of evaluation
-        print(f"error: --json {args.json!r}: directory {str(Path(args.json).parent)!r} does not exist", file=sys.stderr)
-        return 2
+    for flag, path in (("--video", args.video), ("--json", args.json)):  # checked before minutes of evaluation
+        if problem := output_file_problem(flag, path):
+            print(f"error: {problem}", file=sys.stderr)
+            return 2
 
     try:
         result = evaluate(args.checkpoint, args.env, args.episodes, args.seeds, args.max_steps, args.deterministic,

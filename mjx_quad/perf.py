@@ -401,17 +401,33 @@ def _token_rows(records: list[dict]) -> list[list[str]]:
     return rows
 
 
+REQUIRED_KEYS = ("name", "batch", "figure", "unit", "device")
+
+
+def _measurement(line: str, where: str) -> dict:
+    """One record of a JSON-lines file written by `bench --out`; ValueError naming `where` if not."""
+    try:
+        rec = json.loads(line)
+    except json.JSONDecodeError:
+        raise ValueError(f"{where} is not a JSON line written by `bench --out`") from None
+    missing = [k for k in REQUIRED_KEYS if not isinstance(rec, dict) or k not in rec]
+    if missing:
+        raise ValueError(f"{where} is not a bench measurement: no {', '.join(missing)}")
+    return rec
+
+
 def report(paths: list[str]) -> str:
     """Markdown table of every record in the JSON-lines files `paths`, with the targets they meet."""
     records = []
     for path in paths:
         fallback = re.match(r"(\d{4}-\d{2}-\d{2})", os.path.basename(path))
         with open(path) as f:
-            for line in f:
+            for number, line in enumerate(f, 1):
                 if line.strip():
-                    rec = json.loads(line)
-                    rec.setdefault("date", fallback.group(1) if fallback else "")
-                    records.append(rec)
+                    records.append(_measurement(line, f"{path}:{number}"))
+                    records[-1].setdefault("date", fallback.group(1) if fallback else "")
+    if not records:
+        raise ValueError(f"no measurements in {', '.join(paths)}")
     head = ["measurement", "batch", "figure", "unit", "device", "date", "target", "status"]
     rows = []
     for r in records:

@@ -11,7 +11,8 @@ import argparse
 import os
 import sys
 
-from mjx_quad.config import SCENES
+from mjx_quad.cli import output_file_problem
+from mjx_quad.config import SCENES, RunConfig, apply_overrides, with_scene
 
 
 def depth_figure(scene: str, out: str, seed: int = 0, steps: int = 4, overrides: tuple[str, ...] = ()) -> str:
@@ -25,7 +26,6 @@ def depth_figure(scene: str, out: str, seed: int = 0, steps: int = 4, overrides:
     import mujoco
     import numpy as np
 
-    from mjx_quad.config import RunConfig, apply_overrides, with_scene
     from mjx_quad.envs import make_env
 
     cfg = apply_overrides(with_scene(RunConfig(), scene), ["env.randomization.enabled=False", *overrides])
@@ -78,10 +78,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="depth.png")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("overrides", nargs="*", help="config overrides, e.g. env.depth.height=32")
-    args = p.parse_args(argv)
+    args = p.parse_intermixed_args(argv)  # key=value overrides may sit between options
     if args.env not in SCENES:
-        print(f"error: unknown env {args.env!r}; valid: {', '.join(SCENES)}", file=sys.stderr)
-        return 2
+        p.error(f"unknown env {args.env!r}; valid: {', '.join(SCENES)}")
+    if not args.out.endswith(".png"):
+        p.error(f"--out {args.out!r} must end in .png")
+    if problem := output_file_problem("--out", args.out):
+        p.error(problem)
+    try:  # a bad override fails now, in one line, not after the scene has compiled
+        apply_overrides(with_scene(RunConfig(), args.env), args.overrides).validate()
+    except ValueError as err:
+        p.error(str(err))
     print(depth_figure(args.env, args.out, args.seed, overrides=tuple(args.overrides)))
     return 0
 
