@@ -98,7 +98,7 @@ def backbone_runs(runs: Path, scene: str = "thin") -> list[str]:
     """The backbones of the finished runs in `runs` (baselines.py's runs directory: runs/<backbone>),
     sorted; each checked, from its config.json, to be a run of that backbone trained on `scene`,
     since the tables label each row by its folder's name and `scene`. Anything else fails at once."""
-    from mjx_quad.checkpoint import CONFIG_FILE, CheckpointError, read_config
+    from mjx_quad.checkpoint import CONFIG_FILE
 
     expected = f"expected {runs}/<backbone> with {CONFIG_FILE} and summary.json, <backbone> in {', '.join(BACKBONES)}"
     if not runs.is_dir():
@@ -111,16 +111,24 @@ def backbone_runs(runs: Path, scene: str = "thin") -> list[str]:
     for run in found:
         if run.name not in BACKBONES:
             fail(f"--runs {runs}: run folder {run} is not named after a backbone; {expected}")
-        if not (run / "summary.json").exists():
-            fail(f"--runs {runs}: {run} has no summary.json (its training did not finish)")
-        try:
-            cfg = read_config(run)
-        except CheckpointError as e:
-            fail(f"--runs {runs}: {e}")
+        cfg = finished_run_config(runs, run)
         if (cfg.model.backbone, cfg.env.scene_name) != (run.name, scene):
             fail(f"--runs {runs}: {run} is a {cfg.model.backbone!r} run trained on {cfg.env.scene_name!r}; "
                  f"need {run.name!r} trained on {scene!r}")  # fmt: skip
     return [run.name for run in found]
+
+
+def finished_run_config(runs: Path, run: Path):
+    """The RunConfig of `run`, a run in the --runs folder `runs` whose training finished (it wrote
+    summary.json); fails at once, naming both, otherwise."""
+    from mjx_quad.checkpoint import CheckpointError, read_config
+
+    if not (run / "summary.json").exists():
+        fail(f"--runs {runs}: no finished run at {run} (no summary.json; baselines.py writes it)")
+    try:
+        return read_config(run)
+    except CheckpointError as e:
+        fail(f"--runs {runs}: {e}")
 
 
 def parser(description: str) -> argparse.ArgumentParser:

@@ -13,20 +13,24 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from common import PAPER_FRAMES, RESULTS, evaluate_run, fail, output_dir, parser, positive_int, train_run, write_table
-
-from mjx_quad.checkpoint import CheckpointError, read_config
+from common import (
+    PAPER_FRAMES,
+    RESULTS,
+    evaluate_run,
+    fail,
+    finished_run_config,
+    output_dir,
+    parser,
+    positive_int,
+    train_run,
+    write_table,
+)
 
 
 def reusable_four_frame_run(runs: Path, seeds: int) -> Path:
     """runs/ssd_mamba2, checked to be a finished 4-frame SSD-Mamba2 run on thin with `seeds` seeds."""
     run = runs / "ssd_mamba2"
-    if not (run / "summary.json").exists():
-        fail(f"--runs {runs}: no finished run at {run} (baselines.py writes it)")
-    try:
-        cfg = read_config(run)
-    except CheckpointError as e:
-        fail(f"--runs {runs}: {e}")
+    cfg = finished_run_config(runs, run)
     found = (cfg.model.backbone, cfg.env.scene_name, cfg.env.depth.frames, cfg.train.num_seeds)
     if found != ("ssd_mamba2", "thin", 4, seeds):
         fail(f"--runs {runs}: {run} is (backbone, scene, frames, seeds) = {found}; "

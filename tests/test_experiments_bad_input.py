@@ -109,7 +109,7 @@ def test_zero_shot_names_the_run_folders_it_expects(capsys, tmp_path, layout):
         ("foo", "thin", "ssd_mamba2", True, "foo is not named after a backbone"),  # was: a TypeError after 78 s
         ("ssd_mamba2", "rugged", "ssd_mamba2", True, "trained on 'rugged'; need 'ssd_mamba2' trained on 'thin'"),
         ("transformer", "thin", "ssd_mamba2", True, "is a 'ssd_mamba2' run trained on 'thin'; need 'transformer'"),
-        ("ssd_mamba2", "thin", "ssd_mamba2", False, "has no summary.json"),
+        ("ssd_mamba2", "thin", "ssd_mamba2", False, "no finished run at"),
     ],
 )
 def test_zero_shot_checks_each_runs_config_first(capsys, tmp_path, folder, scene, backbone, finished, named):
