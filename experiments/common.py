@@ -12,7 +12,7 @@ from typing import NoReturn
 
 import numpy as np
 
-from mjx_quad.cli import positive_int  # noqa: F401  (the experiments' argparse type, re-exported)
+from mjx_quad.cli import names, positive_int  # noqa: F401  (positive_int: the experiments' argparse type, re-exported)
 from mjx_quad.xla_flags import apply_default_xla_flags
 
 ROOT = Path(__file__).resolve().parent
@@ -76,13 +76,10 @@ def fail(message: str) -> NoReturn:
 def backbone_list(text: str) -> tuple[str, ...]:
     """argparse type: comma-separated names from BACKBONES, each once; checked whole before any
     backbone trains, so a typo in the last name does not cost the first one's training."""
-    names = tuple(text.split(","))
-    unknown = [n for n in names if n not in BACKBONES]
-    if unknown:
-        raise argparse.ArgumentTypeError(f"unknown backbone {unknown[0]!r} in {text!r}; valid: {', '.join(BACKBONES)}")
-    if len(set(names)) < len(names):
+    chosen = tuple(names(BACKBONES)(text))
+    if len(set(chosen)) < len(chosen):
         raise argparse.ArgumentTypeError(f"{text!r} names a backbone twice")
-    return names
+    return chosen
 
 
 def output_dir(value: str | None, default: Path) -> Path:

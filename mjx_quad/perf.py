@@ -424,8 +424,9 @@ def report(paths: list[str]) -> str:
         with open(path) as f:
             for number, line in enumerate(f, 1):
                 if line.strip():
-                    records.append(_measurement(line, f"{path}:{number}"))
-                    records[-1].setdefault("date", fallback.group(1) if fallback else "")
+                    rec = _measurement(line, f"{path}:{number}")
+                    rec.setdefault("date", fallback.group(1) if fallback else "")
+                    records.append(rec)
     if not records:
         raise ValueError(f"no measurements in {', '.join(paths)}")
     head = ["measurement", "batch", "figure", "unit", "device", "date", "target", "status"]
