@@ -141,8 +141,7 @@ def bench_depth(scene: str, num_envs: int, overrides=(), repeats: int = 5, basel
 def _mjx_ray_fps(env, states, repeats: int) -> tuple[float, Timing]:
     """The baseline: MJX's own ray caster, one ray per pixel, vmapped over pixels and environments,
     on the full model (every obstacle and goal as a geom) with the robot's geoms excluded by group."""
-    from mujoco import mjx
-
+    from mjx_quad._mjx import mjx
     from mjx_quad.envs.scenes import mocap_ids
 
     model = env._full_model.__copy__()

@@ -51,6 +51,13 @@ def test_smoke_run_trains_its_budget_and_checkpoints_it(smoke):
     assert max(steps) == smoke.summary["env_steps"]
 
 
+def test_commands_print_no_upstream_warp_notice(smoke):
+    # mujoco-mjx prints "Failed to import warp" when its optional Warp backend is absent; we use
+    # MJX's JAX backend, so our commands hide that line (mjx_quad/_mjx.py).
+    for run in (smoke.train, smoke.evaluate):
+        assert "Failed to import" not in run.stdout + run.stderr
+
+
 def test_evaluation_reloads_the_checkpoint_and_writes_its_metrics(smoke):
     assert "Distance Moved (m)" in smoke.evaluate.stdout and "Return" in smoke.evaluate.stdout
     metrics = json.loads((smoke.out / "m.json").read_text())

@@ -19,8 +19,8 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 from flax import struct
-from mujoco import mjx
 
+from mjx_quad._mjx import mjx
 from mjx_quad.config import SCENES, EnvConfig, with_scene
 from mjx_quad.envs import depth as depth_lib
 from mjx_quad.envs import randomize, robot, scenes, terrain

@@ -11,8 +11,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
-from mujoco import mjx
 
+from mjx_quad._mjx import mjx
 from mjx_quad.config import RandomizationConfig, RobotConfig
 from mjx_quad.envs.robot import NUM_JOINTS
 
