@@ -265,7 +265,8 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False, time_limit: fl
     if mngr.latest_step() is None or mngr.latest_step() < int(np.asarray(state.env_steps)[0]):
         checkpoint.save(mngr, state, config)
     say(f"done: compile {compile_s:.1f} s, train {train_s:.1f} s, "
-          f"{ppo.samples_per_iteration * iteration * tr.num_seeds / max(train_s, 1e-9):,.0f} env steps/s overall; "
+          f"{ppo.samples_per_iteration * (iteration - start_iteration) * tr.num_seeds / max(train_s, 1e-9):,.0f} env steps/s overall "
+          f"(this call's steps); "
           f"checkpoint {run_dir / checkpoint.CHECKPOINT_SUBDIR}", flush=True)  # fmt: skip
     if not primary:
         return 0

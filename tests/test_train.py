@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -102,7 +103,7 @@ def _params(run):
     return jax.tree.leaves(checkpoint.load_policy(run).params)
 
 
-def test_resume_after_a_crash_continues_exactly(finished_run, tmp_path):
+def test_resume_after_a_crash_continues_exactly(finished_run, tmp_path, capsys):
     mngr = checkpoint.manager(finished_run)
     steps = mngr.all_steps()
     assert len(steps) >= 2
@@ -114,6 +115,10 @@ def test_resume_after_a_crash_continues_exactly(finished_run, tmp_path):
     assert checkpoint.manager(crashed).latest_step() == steps[-2]
     assert train.main(["--run-dir", str(crashed), "--resume"]) == 0
     assert checkpoint.manager(crashed).latest_step() == steps[-1]
+    # The overall rate covers this call's steps only, not those trained before the resume.
+    done = re.search(r"train ([\d.]+) s, ([\d,]+) env steps/s overall", capsys.readouterr().out)
+    rate_times_seconds = float(done[2].replace(",", "")) * max(float(done[1]), 1e-9)
+    assert 0.5 * (steps[-1] - steps[-2]) <= rate_times_seconds <= 1.5 * (steps[-1] - steps[-2]) < steps[-1]
     iterations = [json.loads(line)["iteration"] for line in (crashed / "metrics.jsonl").read_text().splitlines()]
     assert iterations == list(range(1, len(iterations) + 1))  # re-run iterations are logged once
     for a, b in zip(_params(finished_run), _params(crashed)):
