@@ -8,7 +8,8 @@
 #       shared       SSD-Mamba2 with the shared trunk (does it learn as well as two networks?)
 #       transformer  Transformer Proprio-Vision, fused networks (experiment 1's missing baseline)
 #     Every run is exported to $OUT/NAME.tar.gz when its call ends (finished or not).
-#   run: TOTAL=585 bash experiments/gpu/session16.sh        carry: [".whl"] (plus "runs/carry" on a fresh machine)
+#   run: TOTAL=585 bash experiments/gpu/session16.sh  (next: SKIP_BENCH=1 QUEUE=transformer TOTAL=580 ...)
+#              carry: [".whl"] (plus "runs/carry" on a fresh machine)
 source experiments/gpu/setup.sh
 export XLA_FLAGS="--xla_gpu_experimental_enable_fusion_autotuner=false"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/gpu.txt
@@ -40,6 +41,12 @@ queue() {  # NAME ARGS...
   python3 -m mjx_quad.checkpoint export $dir $OUT/$name.tar.gz 2>&1 | F | tail -1
   finished $dir
 }
-queue shared --model ssd_mamba2 model.shared_trunk=True && \
-queue transformer --model transformer model.fused_actor_critic=True
+# QUEUE picks the runs (default both); session 11 finished `shared`, so the next call sets QUEUE=transformer.
+for name in ${QUEUE:-shared transformer}; do
+  case $name in
+    shared) queue shared --model ssd_mamba2 model.shared_trunk=True || break ;;
+    transformer) queue transformer --model transformer model.fused_actor_critic=True || break ;;
+    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer"; break ;;
+  esac
+done
 ls -la $OUT; echo "elapsed ${SECONDS}s"
