@@ -12,7 +12,7 @@ def positive_int(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer > 0, got {text!r}") from None
+        value = 0  # not an integer: the same one-line error as a non-positive one
     if value <= 0:
         raise argparse.ArgumentTypeError(f"expected an integer > 0, got {text!r}")
     return value

@@ -116,8 +116,9 @@ def test_resume_after_a_crash_continues_exactly(finished_run, tmp_path, capsys):
     assert train.main(["--run-dir", str(crashed), "--resume"]) == 0
     assert checkpoint.manager(crashed).latest_step() == steps[-1]
     # The overall rate covers this call's steps only, not those trained before the resume.
-    done = re.search(r"train ([\d.]+) s, ([\d,]+) env steps/s overall", capsys.readouterr().out)
-    rate_times_seconds = float(done[2].replace(",", "")) * max(float(done[1]), 1e-9)
+    # (train_s from summary.json: the printed one is rounded to 0.1 s, coarse for a tiny run.)
+    rate = float(re.search(r"([\d,]+) env steps/s overall", capsys.readouterr().out)[1].replace(",", ""))
+    rate_times_seconds = rate * json.loads((crashed / "summary.json").read_text())["train_s"]
     assert 0.5 * (steps[-1] - steps[-2]) <= rate_times_seconds <= 1.5 * (steps[-1] - steps[-2]) < steps[-1]
     iterations = [json.loads(line)["iteration"] for line in (crashed / "metrics.jsonl").read_text().splitlines()]
     assert iterations == list(range(1, len(iterations) + 1))  # re-run iterations are logged once
