@@ -271,8 +271,12 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False, time_limit: fl
     if not primary:
         return 0
     _final_table(last)
+    # A resumed run's steps were trained over several calls: its rate is the whole log's.
+    train_s_total = _logged_train_s(log_path, ppo.samples_per_iteration * tr.num_seeds)
     checkpoint.write_text_atomic(run_dir / "summary.json", json.dumps({
-        "compile_s": compile_s, "train_s": train_s, "iterations": iteration, "env_steps": iteration * ppo.samples_per_iteration,
+        "compile_s": compile_s, "train_s": train_s, "train_s_total": train_s_total,
+        "env_steps_per_s": iteration * ppo.samples_per_iteration * tr.num_seeds / max(train_s_total, 1e-9),
+        "iterations": iteration, "env_steps": iteration * ppo.samples_per_iteration,
         "final": {k: np.asarray(v).tolist() for k, v in last.items()}, "config": to_dict(config),
     }, indent=2))  # fmt: skip
     return 0
@@ -287,6 +291,14 @@ def _dividing_iterations_per_call(config: RunConfig) -> RunConfig:
         return config
     print(f"train.iterations_per_call={per_call} does not divide the run's {total} iterations; using {fitted}", flush=True)
     return dataclasses.replace(config, train=dataclasses.replace(config.train, iterations_per_call=fitted))
+
+
+def _logged_train_s(log_path: Path, samples_per_row: int) -> float:
+    """Training seconds of every iteration in the log, over all calls: each row holds its call's
+    rate, so a row took samples_per_row / rate seconds (samples_per_row = samples per iteration x
+    seeds). Iterations a crash lost, and re-ran after a resume, count once (the log holds them once)."""
+    rows = (json.loads(line) for line in log_path.read_text().splitlines())
+    return sum(samples_per_row / row["env_steps_per_s"] for row in rows)
 
 
 def _truncate_log(log_path: Path, iteration: int) -> None:

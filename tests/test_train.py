@@ -118,8 +118,18 @@ def test_resume_after_a_crash_continues_exactly(finished_run, tmp_path, capsys):
     # The overall rate covers this call's steps only, not those trained before the resume.
     # (train_s from summary.json: the printed one is rounded to 0.1 s, coarse for a tiny run.)
     rate = float(re.search(r"([\d,]+) env steps/s overall", capsys.readouterr().out)[1].replace(",", ""))
-    rate_times_seconds = rate * json.loads((crashed / "summary.json").read_text())["train_s"]
+    summary = json.loads((crashed / "summary.json").read_text())
+    rate_times_seconds = rate * summary["train_s"]
     assert 0.5 * (steps[-1] - steps[-2]) <= rate_times_seconds <= 1.5 * (steps[-1] - steps[-2]) < steps[-1]
+    # summary.json's total covers both calls: the first run's time up to the resumed checkpoint
+    # (read off its own summary, its rate being uniform here: one compiled program, one size) plus
+    # this call's; its overall rate divides the whole run's steps by it.
+    first = json.loads((finished_run / "summary.json").read_text())
+    expected = first["train_s_total"] * steps[-2] / steps[-1] + summary["train_s"]
+    assert first["train_s_total"] == pytest.approx(first["train_s"], rel=1e-6)
+    assert summary["train_s_total"] == pytest.approx(expected, rel=0.5)
+    assert summary["train_s_total"] > summary["train_s"]
+    assert summary["env_steps_per_s"] == pytest.approx(summary["env_steps"] / summary["train_s_total"], rel=1e-9)
     iterations = [json.loads(line)["iteration"] for line in (crashed / "metrics.jsonl").read_text().splitlines()]
     assert iterations == list(range(1, len(iterations) + 1))  # re-run iterations are logged once
     for a, b in zip(_params(finished_run), _params(crashed)):

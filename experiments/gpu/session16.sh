@@ -7,6 +7,9 @@
 #     call left it (runs/g16/NAME on a warm machine, else a carried unpacked export runs/carry/NAME):
 #       shared       SSD-Mamba2 with the shared trunk (does it learn as well as two networks?)
 #       transformer  Transformer Proprio-Vision, fused networks (experiment 1's missing baseline)
+#       bf16         SSD-Mamba2, shared trunk + bf16 activations (the fastest loop: does it still learn?)
+#  BENCH=levers replaces step 1: the fastest configuration with its time breakdown, then two levers
+#     on it (Triton GEMMs; 4,096 envs x 4 steps), once per machine (runs/g16/levers.done).
 #     Every run is exported to $OUT/NAME.tar.gz when its call ends (finished or not).
 #   run: TOTAL=585 bash experiments/gpu/session16.sh  (next: SKIP_BENCH=1 QUEUE=transformer TOTAL=580 ...)
 #              carry: [".whl"] (plus "runs/carry" on a fresh machine)
@@ -18,7 +21,18 @@ TOTAL=${TOTAL:-585}
 left() { [ $SECONDS -lt $((TOTAL - $1)) ]; }
 mkdir -p runs/g16
 BT() { left 110 && timeout 100 python3 -m mjx_quad.bench train --no-breakdown --backbones ssd_mamba2 --out $OUT/bench.jsonl "$@" 2>&1 | F | grep train/ | grep -v '^{'; }
-if [ ! -f runs/g16/bench.done ] && [ "${SKIP_BENCH:-0}" != 1 ]; then
+BEST="model.shared_trunk=True model.compute_dtype=bfloat16"
+if [ "${SKIP_BENCH:-0}" != 1 ] && [ "${BENCH:-}" = levers ] && [ ! -f runs/g16/levers.done ]; then
+  # The best configuration with its time breakdown (physics / depth / rollout networks / update),
+  # then the levers left on it, each in the same call: Triton GEMMs for every dot, and the same
+  # 16,384 samples as 4,096 envs x 4 steps (physics runs better at the larger batch).
+  left 200 && timeout 190 python3 -m mjx_quad.bench train --backbones ssd_mamba2 --out $OUT/bench.jsonl $BEST 2>&1 | F | grep -E "train/|breakdown" | grep -v '^{'
+  tail -1 $OUT/bench.jsonl | python3 -c "import json,sys; print('breakdown', json.loads(sys.stdin.read()).get('breakdown_s_per_iteration'))"
+  XLA_FLAGS="$XLA_FLAGS --xla_gpu_triton_gemm_any=true" BT $BEST
+  BT $BEST ppo.num_envs=4096 ppo.unroll_length=4
+  touch runs/g16/levers.done
+fi
+if [ ! -f runs/g16/bench.done ] && [ "${SKIP_BENCH:-0}" != 1 ] && [ "${BENCH:-}" != levers ]; then
   BT model.fused_actor_critic=True
   BT model.shared_trunk=True
   BT model.shared_trunk=True model.compute_dtype=bfloat16
@@ -46,7 +60,8 @@ for name in ${QUEUE:-shared transformer}; do
   case $name in
     shared) queue shared --model ssd_mamba2 model.shared_trunk=True || break ;;
     transformer) queue transformer --model transformer model.fused_actor_critic=True || break ;;
-    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer"; break ;;
+    bf16) queue bf16 --model ssd_mamba2 $BEST || break ;;
+    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer, bf16"; break ;;
   esac
 done
 ls -la $OUT; echo "elapsed ${SECONDS}s"
