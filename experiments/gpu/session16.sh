@@ -8,8 +8,9 @@
 #       shared       SSD-Mamba2 with the shared trunk (does it learn as well as two networks?)
 #       transformer  Transformer Proprio-Vision, fused networks (experiment 1's missing baseline)
 #       bf16         SSD-Mamba2, shared trunk + bf16 activations (the fastest loop: does it still learn?)
-#  BENCH=levers replaces step 1: the fastest configuration with its time breakdown, then two levers
-#     on it (Triton GEMMs; 4,096 envs x 4 steps), once per machine (runs/g16/levers.done).
+#  BENCH=levers replaces step 1: the fastest configuration with its time breakdown before and after
+#     the parallel dart throwing, then 4,096 envs x 4 steps, once per machine (runs/g16/levers.done);
+#     carry runs/base_src too (see below).
 #     Every run is exported to $OUT/NAME.tar.gz when its call ends (finished or not).
 #   run: TOTAL=585 bash experiments/gpu/session16.sh  (next: SKIP_BENCH=1 QUEUE=transformer TOTAL=580 ...)
 #              carry: [".whl"] (plus "runs/carry" on a fresh machine)
@@ -23,13 +24,20 @@ mkdir -p runs/g16
 BT() { left 110 && timeout 100 python3 -m mjx_quad.bench train --no-breakdown --backbones ssd_mamba2 --out $OUT/bench.jsonl "$@" 2>&1 | F | grep train/ | grep -v '^{'; }
 BEST="model.shared_trunk=True model.compute_dtype=bfloat16"
 if [ "${SKIP_BENCH:-0}" != 1 ] && [ "${BENCH:-}" = levers ] && [ ! -f runs/g16/levers.done ]; then
-  # The best configuration with its time breakdown (physics / depth / rollout networks / update),
-  # then the levers left on it, each in the same call: Triton GEMMs for every dot, and the same
-  # 16,384 samples as 4,096 envs x 4 steps (physics runs better at the larger batch).
-  left 200 && timeout 190 python3 -m mjx_quad.bench train --backbones ssd_mamba2 --out $OUT/bench.jsonl $BEST 2>&1 | F | grep -E "train/|breakdown" | grep -v '^{'
-  tail -1 $OUT/bench.jsonl | python3 -c "import json,sys; print('breakdown', json.loads(sys.stdin.read()).get('breakdown_s_per_iteration'))"
-  XLA_FLAGS="$XLA_FLAGS --xla_gpu_triton_gemm_any=true" BT $BEST
+  # The fastest configuration with its time breakdown (physics / depth / rollout networks / update),
+  # before and after the parallel dart throwing (scenes.poisson_disc), in the same call: "before" is
+  # the package of the commit before it, carried as runs/base_src (git archive 297a7ba mjx_quad
+  # assets), run from inside that folder so its mjx_quad is the one imported. Then 4,096 envs x 4
+  # steps (the same 16,384 samples; physics runs better at the larger batch).
+  BB() { left 200 && timeout 190 python3 -m mjx_quad.bench train --backbones ssd_mamba2 "$@" 2>&1 | F | grep train/ | grep -v '^{'; }
+  [ -d runs/base_src/mjx_quad ] && (cd runs/base_src && BB --out $OUT/bench_before_poisson.jsonl $BEST)
+  BB --out $OUT/bench.jsonl $BEST
   BT $BEST ppo.num_envs=4096 ppo.unroll_length=4
+  cat $OUT/bench_before_poisson.jsonl $OUT/bench.jsonl 2>/dev/null | python3 -c "
+import json, sys
+for line in sys.stdin:
+    r = json.loads(line); b = r.get('breakdown_s_per_iteration') or {}
+    print(r['name'], r.get('overrides'), round(r['figure']), {k: round(1000 * v, 1) for k, v in b.items()})"
   touch runs/g16/levers.done
 fi
 if [ ! -f runs/g16/bench.done ] && [ "${SKIP_BENCH:-0}" != 1 ] && [ "${BENCH:-}" != levers ]; then

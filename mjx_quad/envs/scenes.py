@@ -162,19 +162,32 @@ def poisson_disc(
 
     Candidates are uniform and accepted in order, so the placed points come in random order and any
     prefix of them is itself a random Poisson-disc subset (the curriculum activates a prefix).
+
+    The greedy pass is computed in parallel rounds, not one candidate at a time: a candidate is
+    accepted once every earlier candidate too close to it is rejected, and rejected once one of
+    them is accepted. Each round decides at least the first undecided candidate, so the rounds
+    reach exactly the sequential pass's choice, in ~5 rounds (at most ~10 over 2,048 layouts of
+    the default scene) instead of `tries` (160) steps. Every environment step draws a reset world
+    for every environment, and on a GPU the 160-step chain of tiny kernels cost more than the rest.
+    Unplaced slots hold (1e6, 1e6).
     """
     candidates = jax.random.uniform(rng, (tries, 2), minval=jnp.asarray(lo), maxval=jnp.asarray(hi))
+    too_close = jnp.sum((candidates[:, None] - candidates[None]) ** 2, axis=-1) < min_spacing**2
+    earlier = too_close & jnp.triu(jnp.ones((tries, tries), bool), k=1)  # [j, i]: j < i and too close
 
-    def throw(carry, c):
-        points, count = carry
-        ok = (jnp.min(jnp.sum((points - c) ** 2, axis=-1)) >= min_spacing**2) & (count < n)
-        slot = jnp.minimum(count, n - 1)
-        points = points.at[slot].set(jnp.where(ok, c, points[slot]))
-        return (points, count + ok), None
+    def decide(state):
+        accepted, rejected = state
+        undecided = ~(accepted | rejected)
+        clear = jnp.all(~earlier | rejected[:, None], axis=0)  # every earlier neighbour rejected
+        blocked = jnp.any(earlier & accepted[:, None], axis=0)  # an earlier neighbour accepted
+        return accepted | (undecided & clear), rejected | (undecided & blocked)
 
-    far = jnp.full((n, 2), 1e6, jnp.float32)  # typed: a weak-typed carry would make the layout weak
-    (points, count), _ = jax.lax.scan(throw, (far, jnp.int32(0)), candidates)
-    return points, jnp.arange(n) < count
+    none = jnp.zeros(tries, bool)
+    accepted, _ = jax.lax.while_loop(lambda s: ~jnp.all(s[0] | s[1]), decide, (none, none))
+    first = jnp.nonzero(accepted, size=n, fill_value=tries)[0]  # the first n accepted, in order
+    far = jnp.full((1, 2), 1e6, jnp.float32)
+    points = jnp.concatenate([candidates, far])[first]
+    return points, first < tries
 
 
 def sample_layout(

@@ -1,0 +1,42 @@
+"""Obstacle layouts: the parallel dart throwing against a plain one-candidate-at-a-time loop."""
+
+import jax
+import numpy as np
+import pytest
+
+from mjx_quad.envs.scenes import poisson_disc
+
+
+def sequential_dart_throwing(candidates: np.ndarray, n: int, min_spacing: float) -> np.ndarray:
+    """The textbook pass: take candidates in order, keep one if it is min_spacing from every kept
+    point, stop at n. Returns the kept points (k, 2), k <= n."""
+    kept = []
+    for c in candidates:
+        if len(kept) < n and all(float(np.sum((p - c) ** 2)) >= min_spacing**2 for p in kept):
+            kept.append(c)
+    return np.asarray(kept, np.float32).reshape(-1, 2)
+
+
+@pytest.mark.parametrize(
+    "n, lo, hi, spacing, tries",
+    [
+        (50, (2.5, -3.0), (28.5, 3.0), 1.0, 160),  # the default scene: all 50 placed, the cap binds
+        (12, (0.0, 0.0), (3.0, 3.0), 1.0, 40),  # crowded: far fewer than n fit
+        (6, (0.0, 0.0), (50.0, 50.0), 0.5, 5),  # sparse: fewer candidates than slots
+    ],
+)
+def test_poisson_disc_matches_sequential_dart_throwing(n, lo, hi, spacing, tries):
+    keys = jax.random.split(jax.random.PRNGKey(7), 64)
+    points, placed = jax.jit(jax.vmap(lambda k: poisson_disc(k, n, lo, hi, spacing, tries)))(keys)
+    points, placed = np.asarray(points), np.asarray(placed)
+    assert points.shape == (64, n, 2) and placed.shape == (64, n)
+    for key, pts, ok in zip(keys, points, placed):
+        # The same candidates as the function draws (its documented first step).
+        candidates = np.asarray(jax.random.uniform(key, (tries, 2), minval=np.asarray(lo), maxval=np.asarray(hi)))
+        expected = sequential_dart_throwing(candidates, n, spacing)
+        k = len(expected)
+        assert ok.tolist() == [True] * k + [False] * (n - k)  # placed points fill a prefix of the slots
+        np.testing.assert_array_equal(pts[:k], expected)
+        np.testing.assert_array_equal(pts[k:], np.full((n - k, 2), 1e6, np.float32))
+        gaps = np.sum((pts[:k, None] - pts[None, :k]) ** 2, axis=-1) + np.eye(k) * 1e9
+        assert k == 0 or gaps.min() >= spacing**2
