@@ -30,7 +30,7 @@ if [ "${SKIP_BENCH:-0}" != 1 ] && [ "${BENCH:-}" = levers ] && [ ! -f runs/g16/l
   # assets), run from inside that folder so its mjx_quad is the one imported. Then 4,096 envs x 4
   # steps (the same 16,384 samples; physics runs better at the larger batch).
   BB() { left 200 && timeout 190 python3 -m mjx_quad.bench train --backbones ssd_mamba2 "$@" 2>&1 | F | grep train/ | grep -v '^{'; }
-  [ -d runs/base_src/mjx_quad ] && (cd runs/base_src && BB --out $OUT/bench_before_poisson.jsonl $BEST)
+  out=$(realpath $OUT); [ -d runs/base_src/mjx_quad ] && (cd runs/base_src && BB --out $out/bench_before_poisson.jsonl $BEST)
   BB --out $OUT/bench.jsonl $BEST
   BT $BEST ppo.num_envs=4096 ppo.unroll_length=4
   cat $OUT/bench_before_poisson.jsonl $OUT/bench.jsonl 2>/dev/null | python3 -c "
