@@ -1,10 +1,12 @@
-"""Obstacle layouts: the parallel dart throwing against a plain one-candidate-at-a-time loop."""
+"""Obstacle layouts: both forms of the dart throwing (sequential scan, parallel rounds) against a
+plain one-candidate-at-a-time loop."""
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_quad.envs.scenes import poisson_disc
+from mjx_quad.envs.scenes import dart_throwing_rounds, dart_throwing_sequential, poisson_disc
 
 
 def sequential_dart_throwing(candidates: np.ndarray, n: int, min_spacing: float) -> np.ndarray:
@@ -17,6 +19,7 @@ def sequential_dart_throwing(candidates: np.ndarray, n: int, min_spacing: float)
     return np.asarray(kept, np.float32).reshape(-1, 2)
 
 
+@pytest.mark.parametrize("form", ["poisson_disc", "sequential", "rounds"])
 @pytest.mark.parametrize(
     "n, lo, hi, spacing, tries",
     [
@@ -25,9 +28,17 @@ def sequential_dart_throwing(candidates: np.ndarray, n: int, min_spacing: float)
         (6, (0.0, 0.0), (50.0, 50.0), 0.5, 5),  # sparse: fewer candidates than slots
     ],
 )
-def test_poisson_disc_matches_sequential_dart_throwing(n, lo, hi, spacing, tries):
+def test_dart_throwing_matches_a_plain_loop(form, n, lo, hi, spacing, tries):
     keys = jax.random.split(jax.random.PRNGKey(7), 64)
-    points, placed = jax.jit(jax.vmap(lambda k: poisson_disc(k, n, lo, hi, spacing, tries)))(keys)
+
+    def layout(key):
+        if form == "poisson_disc":  # on this CPU it takes the sequential form; a GPU takes the rounds
+            return poisson_disc(key, n, lo, hi, spacing, tries)
+        candidates = jax.random.uniform(key, (tries, 2), minval=jnp.asarray(lo), maxval=jnp.asarray(hi))
+        throw = dart_throwing_sequential if form == "sequential" else dart_throwing_rounds
+        return throw(candidates, n, spacing)
+
+    points, placed = jax.jit(jax.vmap(layout))(keys)
     points, placed = np.asarray(points), np.asarray(placed)
     assert points.shape == (64, n, 2) and placed.shape == (64, n)
     for key, pts, ok in zip(keys, points, placed):

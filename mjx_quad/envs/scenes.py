@@ -15,6 +15,8 @@ state, re-sampled at every reset; neither model bakes one in.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -160,18 +162,44 @@ def poisson_disc(
 ) -> tuple[jax.Array, jax.Array]:
     """Dart throwing: up to n points (n, 2) at least `min_spacing` apart, and which were placed (n,).
 
-    Candidates are uniform and accepted in order, so the placed points come in random order and any
-    prefix of them is itself a random Poisson-disc subset (the curriculum activates a prefix).
+    Candidates (tries, 2) are uniform and accepted in order, so the placed points come in random
+    order and any prefix of them is itself a random Poisson-disc subset (the curriculum activates a
+    prefix). Unplaced slots hold (1e6, 1e6).
 
-    The greedy pass is computed in parallel rounds, not one candidate at a time: a candidate is
-    accepted once every earlier candidate too close to it is rejected, and rejected once one of
-    them is accepted. Each round decides at least the first undecided candidate, so the rounds
-    reach exactly the sequential pass's choice, in ~5 rounds (at most ~10 over 2,048 layouts of
-    the default scene) instead of `tries` (160) steps. Every environment step draws a reset world
-    for every environment, and on a GPU the 160-step chain of tiny kernels cost more than the rest.
-    Unplaced slots hold (1e6, 1e6).
+    Every environment step draws a reset world for every environment, so this runs each step. Two
+    exact forms give the same layouts: one candidate at a time (`dart_throwing_sequential`, on the
+    CPU) and in parallel rounds (`dart_throwing_rounds`, elsewhere), because on a GPU the
+    sequential pass is a chain of `tries` (160) steps of tiny kernels, while on the CPU the rounds'
+    (tries, tries) work made a 16-env step 35 % slower.
     """
     candidates = jax.random.uniform(rng, (tries, 2), minval=jnp.asarray(lo), maxval=jnp.asarray(hi))
+    sequential = functools.partial(dart_throwing_sequential, n=n, min_spacing=min_spacing)
+    rounds = functools.partial(dart_throwing_rounds, n=n, min_spacing=min_spacing)
+    return jax.lax.platform_dependent(candidates, cpu=sequential, default=rounds)
+
+
+def dart_throwing_sequential(candidates: jax.Array, n: int, min_spacing: float) -> tuple[jax.Array, jax.Array]:
+    """candidates (T, 2) -> (points (n, 2), placed (n,)): a `lax.scan` over the candidates."""
+
+    def throw(carry, c):
+        points, count = carry
+        ok = (jnp.min(jnp.sum((points - c) ** 2, axis=-1)) >= min_spacing**2) & (count < n)
+        slot = jnp.minimum(count, n - 1)
+        points = points.at[slot].set(jnp.where(ok, c, points[slot]))
+        return (points, count + ok), None
+
+    far = jnp.full((n, 2), 1e6, jnp.float32)  # typed: a weak-typed carry would make the layout weak
+    (points, count), _ = jax.lax.scan(throw, (far, jnp.int32(0)), candidates)
+    return points, jnp.arange(n) < count
+
+
+def dart_throwing_rounds(candidates: jax.Array, n: int, min_spacing: float) -> tuple[jax.Array, jax.Array]:
+    """The same choice as `dart_throwing_sequential`, decided in parallel rounds: a candidate is
+    accepted once every earlier candidate too close to it is rejected, and rejected once one of
+    them is accepted. Each round decides at least the first undecided candidate, so the rounds end
+    at exactly the sequential pass's choice: ~5 rounds (at most ~10 over 2,048 layouts of the
+    default scene) instead of 160 steps."""
+    tries = candidates.shape[0]
     too_close = jnp.sum((candidates[:, None] - candidates[None]) ** 2, axis=-1) < min_spacing**2
     earlier = too_close & jnp.triu(jnp.ones((tries, tries), bool), k=1)  # [j, i]: j < i and too close
 
@@ -186,8 +214,7 @@ def poisson_disc(
     accepted, _ = jax.lax.while_loop(lambda s: ~jnp.all(s[0] | s[1]), decide, (none, none))
     first = jnp.nonzero(accepted, size=n, fill_value=tries)[0]  # the first n accepted, in order
     far = jnp.full((1, 2), 1e6, jnp.float32)
-    points = jnp.concatenate([candidates, far])[first]
-    return points, first < tries
+    return jnp.concatenate([candidates, far])[first], first < tries
 
 
 def sample_layout(
