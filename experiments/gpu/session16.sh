@@ -12,8 +12,8 @@
 #     the parallel dart throwing, then 4,096 envs x 4 steps, once per machine (runs/g16/levers.done);
 #     carry runs/base_src too (see below).
 #     Every run is exported to $OUT/NAME.tar.gz when its call ends (finished or not).
-#   run: TOTAL=585 bash experiments/gpu/session16.sh  (next: SKIP_BENCH=1 QUEUE=transformer TOTAL=580 ...)
-#              carry: [".whl"] (plus "runs/carry" on a fresh machine)
+#   run: BENCH=levers QUEUE=transformer TOTAL=585 bash experiments/gpu/session16.sh
+#              carry: [".whl", "runs/base_src"] (plus "runs/carry" to resume an exported run)
 source experiments/gpu/setup.sh
 export XLA_FLAGS="--xla_gpu_experimental_enable_fusion_autotuner=false"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/gpu.txt
@@ -21,7 +21,11 @@ F() { grep -v -i -E "warp|^WARNING|absl|^\s*$"; }
 TOTAL=${TOTAL:-585}
 left() { [ $SECONDS -lt $((TOTAL - $1)) ]; }
 mkdir -p runs/g16
-BT() { left 110 && timeout 100 python3 -m mjx_quad.bench train --no-breakdown --backbones ssd_mamba2 --out $OUT/bench.jsonl "$@" 2>&1 | F | grep train/ | grep -v '^{'; }
+bench_train() {  # LIMIT_S ARGS...: one `bench train` of SSD-Mamba2 if LIMIT_S + 10 s are left
+  local limit=$1; shift
+  left $((limit + 10)) && timeout $limit python3 -m mjx_quad.bench train --backbones ssd_mamba2 "$@" 2>&1 | F | grep train/ | grep -v '^{'
+}
+BT() { bench_train 100 --no-breakdown --out $OUT/bench.jsonl "$@"; }
 BEST="model.shared_trunk=True model.compute_dtype=bfloat16"
 if [ "${SKIP_BENCH:-0}" != 1 ] && [ "${BENCH:-}" = levers ] && [ ! -f runs/g16/levers.done ]; then
   # The fastest configuration with its time breakdown (physics / depth / rollout networks / update),
@@ -29,7 +33,7 @@ if [ "${SKIP_BENCH:-0}" != 1 ] && [ "${BENCH:-}" = levers ] && [ ! -f runs/g16/l
   # the package of the commit before it, carried as runs/base_src (git archive 297a7ba mjx_quad
   # assets), run from inside that folder so its mjx_quad is the one imported. Then 4,096 envs x 4
   # steps (the same 16,384 samples; physics runs better at the larger batch).
-  BB() { left 200 && timeout 190 python3 -m mjx_quad.bench train --backbones ssd_mamba2 "$@" 2>&1 | F | grep train/ | grep -v '^{'; }
+  BB() { bench_train 190 "$@"; }  # with the breakdown
   out=$(realpath $OUT); [ -d runs/base_src/mjx_quad ] && (cd runs/base_src && BB --out $out/bench_before_poisson.jsonl $BEST)
   BB --out $OUT/bench.jsonl $BEST
   BT $BEST ppo.num_envs=4096 ppo.unroll_length=4
@@ -43,7 +47,7 @@ fi
 if [ ! -f runs/g16/bench.done ] && [ "${SKIP_BENCH:-0}" != 1 ] && [ "${BENCH:-}" != levers ]; then
   BT model.fused_actor_critic=True
   BT model.shared_trunk=True
-  BT model.shared_trunk=True model.compute_dtype=bfloat16
+  BT $BEST
   BT model.shared_trunk=True train.num_seeds=4
   touch runs/g16/bench.done
 fi

@@ -26,6 +26,7 @@ from flax import struct
 from mjx_quad.config import SceneConfig
 from mjx_quad.envs import robot, terrain
 
+UNPLACED = 1e6  # x and y of a dart-throwing slot no candidate filled
 PARK_Z = -50.0  # inactive obstacles, collected goals and unused proxies wait here, out of reach and sight
 GROUND_RGBA = (0.55, 0.52, 0.45, 1.0)
 
@@ -164,7 +165,7 @@ def poisson_disc(
 
     Candidates (tries, 2) are uniform and accepted in order, so the placed points come in random
     order and any prefix of them is itself a random Poisson-disc subset (the curriculum activates a
-    prefix). Unplaced slots hold (1e6, 1e6).
+    prefix). Unplaced slots hold (UNPLACED, UNPLACED).
 
     Every environment step draws a reset world for every environment, so this runs each step. Two
     exact forms give the same layouts: one candidate at a time (`dart_throwing_sequential`, on the
@@ -188,7 +189,7 @@ def dart_throwing_sequential(candidates: jax.Array, n: int, min_spacing: float) 
         points = points.at[slot].set(jnp.where(ok, c, points[slot]))
         return (points, count + ok), None
 
-    far = jnp.full((n, 2), 1e6, jnp.float32)  # typed: a weak-typed carry would make the layout weak
+    far = jnp.full((n, 2), UNPLACED, jnp.float32)  # typed: a weak-typed carry would make the layout weak
     (points, count), _ = jax.lax.scan(throw, (far, jnp.int32(0)), candidates)
     return points, jnp.arange(n) < count
 
@@ -213,7 +214,7 @@ def dart_throwing_rounds(candidates: jax.Array, n: int, min_spacing: float) -> t
     none = jnp.zeros(tries, bool)
     accepted, _ = jax.lax.while_loop(lambda s: ~jnp.all(s[0] | s[1]), decide, (none, none))
     first = jnp.nonzero(accepted, size=n, fill_value=tries)[0]  # the first n accepted, in order
-    far = jnp.full((1, 2), 1e6, jnp.float32)
+    far = jnp.full((1, 2), UNPLACED, jnp.float32)
     return jnp.concatenate([candidates, far])[first], first < tries
 
 
