@@ -13,6 +13,7 @@
 #     carry runs/base_src too (see below).
 #     Every run is exported to $OUT/NAME.tar.gz when its call ends (finished or not).
 #   run: BENCH=levers QUEUE=transformer TOTAL=585 bash experiments/gpu/session16.sh
+#   short budget: BENCH=levers LEVERS_FAST=1 QUEUE=none TOTAL=330 (before / after / 4,096 x 4, no breakdown)
 #              carry: [".whl", "runs/base_src"] (plus "runs/carry" to resume an exported run)
 source experiments/gpu/setup.sh
 export XLA_FLAGS="--xla_gpu_experimental_enable_fusion_autotuner=false"
@@ -33,7 +34,10 @@ if [ "${SKIP_BENCH:-0}" != 1 ] && [ "${BENCH:-}" = levers ] && [ ! -f runs/g16/l
   # the package of the commit before it, carried as runs/base_src (git archive 297a7ba mjx_quad
   # assets), run from inside that folder so its mjx_quad is the one imported. Then 4,096 envs x 4
   # steps (the same 16,384 samples; physics runs better at the larger batch).
-  BB() { bench_train 190 "$@"; }  # with the breakdown
+  # LEVERS_FAST=1 (a call on a short budget): the headline figures only, no breakdown (~100 s each).
+  if [ "${LEVERS_FAST:-0}" = 1 ]; then BB() { bench_train 100 --no-breakdown "$@"; }
+  else BB() { bench_train 190 "$@"; }  # with the breakdown
+  fi
   out=$(realpath $OUT); [ -d runs/base_src/mjx_quad ] && (cd runs/base_src && BB --out $out/bench_before_poisson.jsonl $BEST)
   BB --out $OUT/bench.jsonl $BEST
   BT $BEST ppo.num_envs=4096 ppo.unroll_length=4
