@@ -30,20 +30,16 @@ def sequential_dart_throwing(candidates: np.ndarray, n: int, min_spacing: float)
 )
 def test_dart_throwing_matches_a_plain_loop(form, n, lo, hi, spacing, tries):
     keys = jax.random.split(jax.random.PRNGKey(7), 64)
-
-    def layout(key):
-        if form == "poisson_disc":  # on this CPU it takes the sequential form; a GPU takes the rounds
-            return poisson_disc(key, n, lo, hi, spacing, tries)
-        candidates = jax.random.uniform(key, (tries, 2), minval=jnp.asarray(lo), maxval=jnp.asarray(hi))
+    # The same candidates as poisson_disc draws (its documented first step).
+    all_candidates = jax.vmap(lambda k: jax.random.uniform(k, (tries, 2), minval=jnp.asarray(lo), maxval=jnp.asarray(hi)))(keys)
+    if form == "poisson_disc":  # on this CPU it takes the sequential form; a GPU takes the rounds
+        points, placed = jax.jit(jax.vmap(lambda k: poisson_disc(k, n, lo, hi, spacing, tries)))(keys)
+    else:
         throw = dart_throwing_sequential if form == "sequential" else dart_throwing_rounds
-        return throw(candidates, n, spacing)
-
-    points, placed = jax.jit(jax.vmap(layout))(keys)
+        points, placed = jax.jit(jax.vmap(lambda c: throw(c, n, spacing)))(all_candidates)
     points, placed = np.asarray(points), np.asarray(placed)
     assert points.shape == (64, n, 2) and placed.shape == (64, n)
-    for key, pts, ok in zip(keys, points, placed):
-        # The same candidates as the function draws (its documented first step).
-        candidates = np.asarray(jax.random.uniform(key, (tries, 2), minval=np.asarray(lo), maxval=np.asarray(hi)))
+    for candidates, pts, ok in zip(np.asarray(all_candidates), points, placed):
         expected = sequential_dart_throwing(candidates, n, spacing)
         k = len(expected)
         assert ok.tolist() == [True] * k + [False] * (n - k)  # placed points fill a prefix of the slots

@@ -26,7 +26,8 @@ bench_train() {  # LIMIT_S ARGS...: one `bench train` of SSD-Mamba2 if LIMIT_S +
   local limit=$1; shift
   left $((limit + 10)) && timeout $limit python3 -m mjx_quad.bench train --backbones ssd_mamba2 "$@" 2>&1 | F | grep train/ | grep -v '^{'
 }
-BT() { bench_train 100 --no-breakdown --out $OUT/bench.jsonl "$@"; }
+quick_bench() { bench_train 100 --no-breakdown "$@"; }  # the headline figure only
+BT() { quick_bench --out $OUT/bench.jsonl "$@"; }
 BEST="model.shared_trunk=True model.compute_dtype=bfloat16"
 if [ "${SKIP_BENCH:-0}" != 1 ] && [ "${BENCH:-}" = levers ] && [ ! -f runs/g16/levers.done ]; then
   # The fastest configuration with its time breakdown (physics / depth / rollout networks / update),
@@ -35,7 +36,7 @@ if [ "${SKIP_BENCH:-0}" != 1 ] && [ "${BENCH:-}" = levers ] && [ ! -f runs/g16/l
   # assets), run from inside that folder so its mjx_quad is the one imported. Then 4,096 envs x 4
   # steps (the same 16,384 samples; physics runs better at the larger batch).
   # LEVERS_FAST=1 (a call on a short budget): the headline figures only, no breakdown (~100 s each).
-  if [ "${LEVERS_FAST:-0}" = 1 ]; then BB() { bench_train 100 --no-breakdown "$@"; }
+  if [ "${LEVERS_FAST:-0}" = 1 ]; then BB() { quick_bench "$@"; }
   else BB() { bench_train 190 "$@"; }  # with the breakdown
   fi
   out=$(realpath $OUT); [ -d runs/base_src/mjx_quad ] && (cd runs/base_src && BB --out $out/bench_before_poisson.jsonl $BEST)
