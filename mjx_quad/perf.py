@@ -438,6 +438,8 @@ def report(paths: list[str]) -> str:
             figure += f", compile {r['compile_s']:.1f} s"
         targets = _target_rows(r) or [("", "")]
         name = r["name"] + (f" ({', '.join(r['overrides'])})" if r.get("overrides") else "")
+        if r.get("code"):  # set by hand when one call timed two versions of the package side by side
+            name += f" [code {r['code']}]"
         for text, status in targets:
             rows.append([name, str(r["batch"]), figure, r["unit"], r["device"], r["date"], text, status])
     rows += _token_rows(records)

@@ -67,3 +67,13 @@ def test_report_names_the_overrides_a_measurement_ran_with(tmp_path):
     rows = [line for line in perf.report([str(path)]).splitlines() if line.startswith("| train/")]
     assert rows[0].startswith("| train/thin/ssd_mamba2 (ppo.num_envs=8192) | 8192 | 150,000.0") and "| met |" in rows[0]
     assert rows[1].startswith("| train/thin/ssd_mamba2 | 8192 |")
+
+
+def test_report_tells_apart_measurements_of_other_code(tmp_path):
+    rec = {"name": "train/thin/ssd_mamba2", "batch": 2048, "figure": 9.6e4, "unit": "env steps/s",
+           "device": "NVIDIA H200", "date": "2026-12-19"}  # fmt: skip
+    path = tmp_path / "r.jsonl"
+    path.write_text(json.dumps(rec | {"code": "297a7ba"}) + "\n" + json.dumps(rec) + "\n")
+    rows = [line for line in perf.report([str(path)]).splitlines() if line.startswith("| train/")]
+    assert rows[0].startswith("| train/thin/ssd_mamba2 [code 297a7ba] | 2048 | 96,000.0")
+    assert rows[-1].startswith("| train/thin/ssd_mamba2 | 2048 |")

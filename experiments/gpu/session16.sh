@@ -8,12 +8,18 @@
 #       shared       SSD-Mamba2 with the shared trunk (does it learn as well as two networks?)
 #       transformer  Transformer Proprio-Vision, fused networks (experiment 1's missing baseline)
 #       bf16         SSD-Mamba2, shared trunk + bf16 activations (the fastest loop: does it still learn?)
+#       fast         the same at 4,096 envs x 4 steps (the first loop past 100k env steps/s: does it learn?)
+#       tvision      Transformer Vision-Only, fused networks (experiment 1's next missing baseline)
+#       mvision      Mamba2 Vision-Only, fused networks (experiment 1's last missing baseline)
 #  BENCH=levers replaces step 1: the fastest configuration with its time breakdown before and after
 #     the parallel dart throwing, then 4,096 envs x 4 steps, once per machine (runs/g16/levers.done);
 #     carry runs/base_src too (see below).
+#  BENCH=pair replaces step 1: the fastest configuration at 2,048 x 8 and at 4,096 x 4, headline
+#     figures only (~200 s), once per machine (runs/g16/pair.done): the 100k target on this card.
 #     Every run is exported to $OUT/NAME.tar.gz when its call ends (finished or not).
-#   run: BENCH=levers QUEUE=transformer TOTAL=585 bash experiments/gpu/session16.sh
-#   short budget: BENCH=levers LEVERS_FAST=1 QUEUE=none TOTAL=330 (before / after / 4,096 x 4, no breakdown)
+#   run: BENCH=pair QUEUE="fast tvision mvision" TOTAL=585 bash experiments/gpu/session16.sh
+#   short budget: BENCH=pair QUEUE=none TOTAL=260 (2,048 x 8 and 4,096 x 4 only)
+#   (levers, done in session 29: BENCH=levers LEVERS_FAST=1 QUEUE=none TOTAL=330, before / after / 4,096 x 4)
 #              carry: [".whl", "runs/base_src"] (plus "runs/carry" to resume an exported run)
 source experiments/gpu/setup.sh
 export XLA_FLAGS="--xla_gpu_experimental_enable_fusion_autotuner=false"
@@ -49,7 +55,12 @@ for line in sys.stdin:
     print(r['name'], r.get('overrides'), round(r['figure']), {k: round(1000 * v, 1) for k, v in b.items()})"
   touch runs/g16/levers.done
 fi
-if [ ! -f runs/g16/bench.done ] && [ "${SKIP_BENCH:-0}" != 1 ] && [ "${BENCH:-}" != levers ]; then
+if [ "${SKIP_BENCH:-0}" != 1 ] && [ "${BENCH:-}" = pair ] && [ ! -f runs/g16/pair.done ]; then
+  BT $BEST
+  BT $BEST ppo.num_envs=4096 ppo.unroll_length=4
+  touch runs/g16/pair.done
+fi
+if [ ! -f runs/g16/bench.done ] && [ "${SKIP_BENCH:-0}" != 1 ] && [ -z "${BENCH:-}" ]; then
   BT model.fused_actor_critic=True
   BT model.shared_trunk=True
   BT $BEST
@@ -72,13 +83,18 @@ queue() {  # NAME ARGS...
   python3 -m mjx_quad.checkpoint export $dir $OUT/$name.tar.gz 2>&1 | F | tail -1
   finished $dir
 }
-# QUEUE picks the runs (default both); session 11 finished `shared`, so the next call sets QUEUE=transformer.
+# QUEUE picks the runs (default: shared transformer); shared, transformer and bf16 have finished
+# (sessions 11 and 29), so the next call sets QUEUE="fast tvision mvision".
 for name in ${QUEUE:-shared transformer}; do
   case $name in
     shared) queue shared --model ssd_mamba2 model.shared_trunk=True || break ;;
     transformer) queue transformer --model transformer model.fused_actor_critic=True || break ;;
     bf16) queue bf16 --model ssd_mamba2 $BEST || break ;;
-    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer, bf16"; break ;;
+    fast) queue fast --model ssd_mamba2 $BEST ppo.num_envs=4096 ppo.unroll_length=4 || break ;;
+    tvision) queue tvision --model transformer_vision model.fused_actor_critic=True || break ;;
+    mvision) queue mvision --model mamba2_vision model.fused_actor_critic=True || break ;;
+    none) ;;
+    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer, bf16, fast, tvision, mvision, none"; break ;;
   esac
 done
 ls -la $OUT; echo "elapsed ${SECONDS}s"
