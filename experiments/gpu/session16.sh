@@ -20,7 +20,9 @@
 #   run: BENCH=pair QUEUE="fast tvision mvision" TOTAL=585 bash experiments/gpu/session16.sh
 #   short budget: BENCH=pair QUEUE=none TOTAL=260 (2,048 x 8 and 4,096 x 4 only)
 #   (levers, done in session 29: BENCH=levers LEVERS_FAST=1 QUEUE=none TOTAL=330, before / after / 4,096 x 4)
-#              carry: [".whl", "runs/base_src"] (plus "runs/carry" to resume an exported run)
+#   carry: [".whl"] (plus "runs/base_src" for BENCH=levers, "runs/carry" to resume an exported run)
+MODE=${BENCH:-bench}  # the step-1 benches; each runs once per machine (runs/g16/MODE.done)
+case $MODE in bench|levers|pair) ;; *) echo "error: unknown BENCH '$BENCH'; valid: levers, pair (or unset)"; exit 2 ;; esac
 source experiments/gpu/setup.sh
 export XLA_FLAGS="--xla_gpu_experimental_enable_fusion_autotuner=false"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/gpu.txt
@@ -35,7 +37,10 @@ bench_train() {  # LIMIT_S ARGS...: one `bench train` of SSD-Mamba2 if LIMIT_S +
 quick_bench() { bench_train 100 --no-breakdown "$@"; }  # the headline figure only
 BT() { quick_bench --out $OUT/bench.jsonl "$@"; }
 BEST="model.shared_trunk=True model.compute_dtype=bfloat16"
-if [ "${SKIP_BENCH:-0}" != 1 ] && [ "${BENCH:-}" = levers ] && [ ! -f runs/g16/levers.done ]; then
+FAST="$BEST ppo.num_envs=4096 ppo.unroll_length=4"  # the same 16,384 samples per iteration
+if [ "${SKIP_BENCH:-0}" != 1 ] && [ ! -f runs/g16/$MODE.done ]; then
+ case $MODE in
+ levers)
   # The fastest configuration with its time breakdown (physics / depth / rollout networks / update),
   # before and after the parallel dart throwing (scenes.poisson_disc), in the same call: "before" is
   # the package of the commit before it, carried as runs/base_src (git archive 297a7ba mjx_quad
@@ -47,25 +52,25 @@ if [ "${SKIP_BENCH:-0}" != 1 ] && [ "${BENCH:-}" = levers ] && [ ! -f runs/g16/l
   fi
   out=$(realpath $OUT); [ -d runs/base_src/mjx_quad ] && (cd runs/base_src && BB --out $out/bench_before_poisson.jsonl $BEST)
   BB --out $OUT/bench.jsonl $BEST
-  BT $BEST ppo.num_envs=4096 ppo.unroll_length=4
+  BT $FAST
   cat $OUT/bench_before_poisson.jsonl $OUT/bench.jsonl 2>/dev/null | python3 -c "
 import json, sys
 for line in sys.stdin:
     r = json.loads(line); b = r.get('breakdown_s_per_iteration') or {}
     print(r['name'], r.get('overrides'), round(r['figure']), {k: round(1000 * v, 1) for k, v in b.items()})"
-  touch runs/g16/levers.done
-fi
-if [ "${SKIP_BENCH:-0}" != 1 ] && [ "${BENCH:-}" = pair ] && [ ! -f runs/g16/pair.done ]; then
+  ;;
+ pair)
   BT $BEST
-  BT $BEST ppo.num_envs=4096 ppo.unroll_length=4
-  touch runs/g16/pair.done
-fi
-if [ ! -f runs/g16/bench.done ] && [ "${SKIP_BENCH:-0}" != 1 ] && [ -z "${BENCH:-}" ]; then
+  BT $FAST
+  ;;
+ bench)
   BT model.fused_actor_critic=True
   BT model.shared_trunk=True
   BT $BEST
   BT model.shared_trunk=True train.num_seeds=4
-  touch runs/g16/bench.done
+  ;;
+ esac
+ touch runs/g16/$MODE.done
 fi
 T="train.log_every=16 train.checkpoint_every=256 train.iterations_per_call=12"
 finished() { python3 -c "import json,sys; s=json.load(open('$1/summary.json')); sys.exit(0 if s['env_steps'] >= s['config']['ppo']['total_env_steps'] else 1)" 2>/dev/null; }
@@ -90,7 +95,7 @@ for name in ${QUEUE:-shared transformer}; do
     shared) queue shared --model ssd_mamba2 model.shared_trunk=True || break ;;
     transformer) queue transformer --model transformer model.fused_actor_critic=True || break ;;
     bf16) queue bf16 --model ssd_mamba2 $BEST || break ;;
-    fast) queue fast --model ssd_mamba2 $BEST ppo.num_envs=4096 ppo.unroll_length=4 || break ;;
+    fast) queue fast --model ssd_mamba2 $FAST || break ;;
     tvision) queue tvision --model transformer_vision model.fused_actor_critic=True || break ;;
     mvision) queue mvision --model mamba2_vision model.fused_actor_critic=True || break ;;
     none) ;;
