@@ -14,11 +14,11 @@
 #  BENCH=levers replaces step 1: the fastest configuration with its time breakdown before and after
 #     the parallel dart throwing, then 4,096 envs x 4 steps, once per machine (runs/g16/levers.done);
 #     carry runs/base_src too (see below).
-#  BENCH=pair replaces step 1: the fastest configuration at 2,048 x 8 and at 4,096 x 4, headline
+#  BENCH=pair replaces step 1: the fastest configuration at 4,096 x 4 and at 2,048 x 8, headline
 #     figures only (~200 s), once per machine (runs/g16/pair.done): the 100k target on this card.
 #     Every run is exported to $OUT/NAME.tar.gz when its call ends (finished or not).
 #   run: BENCH=pair QUEUE="fast tvision mvision" TOTAL=585 bash experiments/gpu/session16.sh
-#   short budget: BENCH=pair QUEUE=none TOTAL=260 (2,048 x 8 and 4,096 x 4 only)
+#   short budget: BENCH=pair QUEUE=none TOTAL=260 (4,096 x 4 and 2,048 x 8 only; TOTAL=170: 4,096 x 4)
 #   (levers, done in session 29: BENCH=levers LEVERS_FAST=1 QUEUE=none TOTAL=330, before / after / 4,096 x 4)
 #   carry: [".whl"] (plus "runs/base_src" for BENCH=levers, "runs/carry" to resume an exported run)
 MODE=${BENCH:-bench}  # the step-1 benches; each runs once per machine (runs/g16/MODE.done)
@@ -60,8 +60,9 @@ for line in sys.stdin:
     print(r['name'], r.get('overrides'), round(r['figure']), {k: round(1000 * v, 1) for k, v in b.items()})"
   ;;
  pair)
-  BT $BEST
+  # 4,096 x 4 first: it is the figure the 100k target needs; 2,048 x 8 follows if time is left.
   BT $FAST
+  BT $BEST
   ;;
  bench)
   BT model.fused_actor_critic=True
