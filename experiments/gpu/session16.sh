@@ -2,7 +2,8 @@
 # A re-entrant queue over as many calls as the session allows (each call: TOTAL seconds, default 585).
 #  1. `bench train` of SSD-Mamba2 (same call, same card): the fused two-network loop (baseline), the
 #     shared trunk, the shared trunk with bf16 activations, and the shared trunk with 4 vmapped seeds.
-#     Skipped when runs/g16/bench.done exists (a warm machine keeps runs/) or SKIP_BENCH=1.
+#     Skipped when runs/g16/bench.done exists (a warm machine keeps runs/) or SKIP_BENCH=1; the
+#     same holds for BENCH=levers and BENCH=pair below, each with its own MODE.done marker.
 #  2. Training runs on `thin` at the paper's 24.6 M steps, in order; each is resumed where the last
 #     call left it (runs/g16/NAME on a warm machine, else a carried unpacked export runs/carry/NAME):
 #       shared       SSD-Mamba2 with the shared trunk (does it learn as well as two networks?)
