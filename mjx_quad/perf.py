@@ -348,23 +348,27 @@ def bench_token_sweep(quick: bool) -> list[dict]:
 # report: the targets next to the measurements, from saved JSON lines
 # --------------------------------------------------------------------------------------------------
 
-# (measurement pattern, what is compared, ">=" or "<=", bound, the target as the issue states it)
+# (measurement pattern, what is compared, ">=" or "<=", bound, the target as the issue states it,
+#  the card it names or None): a figure from another card is no verdict on a target that names one.
 TARGETS = (
-    (r"env/thin/physics$", "figure", ">=", 200_000, ">= 200k control steps/s (4096+ envs)"),
-    (r"depth/(thin|sphere)/ours$", "figure", ">=", 1_000_000, ">= 1M frames/s"),
-    (r"depth/(thin|sphere)/vmap\(mjx\.ray\)$", "ratio_ours_over_baseline", ">=", 10, "ours >= 10x vmap(mjx.ray)"),
-    (r"depth/rugged/ours$", "figure", ">=", 500_000, ">= 500k frames/s"),
-    (r"train/thin/ssd_mamba2(/\d+seeds)?$", "figure", ">=", 100_000, ">= 100k env steps/s"),
-    (r"train/", "compile_s", "<=", 60, "training step compiles in <= 60 s"),
-    (r"latency/", "figure", "<=", None, "<= 1 ms on GPU, <= 5 ms on CPU"),
+    (r"env/thin/physics$", "figure", ">=", 200_000, ">= 200k control steps/s (4096+ envs)", None),
+    (r"depth/(thin|sphere)/ours$", "figure", ">=", 1_000_000, ">= 1M frames/s", None),
+    (r"depth/(thin|sphere)/vmap\(mjx\.ray\)$", "ratio_ours_over_baseline", ">=", 10, "ours >= 10x vmap(mjx.ray)", None),
+    (r"depth/rugged/ours$", "figure", ">=", 500_000, ">= 500k frames/s", None),
+    (r"train/thin/ssd_mamba2(/\d+seeds)?$", "figure", ">=", 100_000, ">= 100k env steps/s on one H100", "H100"),
+    (r"train/", "compile_s", "<=", 60, "training step compiles in <= 60 s", None),
+    (r"latency/", "figure", "<=", None, "<= 1 ms on GPU, <= 5 ms on CPU", None),
 )
 
 
 def _target_rows(rec: dict) -> list[tuple[str, str]]:
     """[(target text, 'met' / 'missed')] of every target that applies to `rec`."""
     rows = []
-    for pattern, field, op, bound, text in TARGETS:
+    for pattern, field, op, bound, text, card in TARGETS:
         if not re.search(pattern, rec["name"]) or field not in rec:
+            continue
+        if card and card not in rec["device"]:
+            rows.append((text, f"n/a (measured on {rec['device']})"))
             continue
         if pattern.startswith("env/") and rec["batch"] < 4096:
             continue

@@ -52,6 +52,9 @@ def test_report_applies_each_target_and_its_bound():
         ({"name": "train/thin/ssd_mamba2/4seeds", "batch": 2048, "figure": 9e4, "compile_s": 5, "compile_cached": True},
          ["missed", "n/a (compile was a cache hit)"]),
         ({"name": "latency/ssd_mamba2", "batch": 1, "figure": 2.0}, ["missed"]),  # GPU bound: 1 ms
+        # The throughput target names an H100: another card's figure gives no verdict, its compile still does.
+        ({"name": "train/thin/ssd_mamba2", "batch": 4096, "figure": 1.05e5, "compile_s": 51, "device": "NVIDIA H200"},
+         ["n/a (measured on NVIDIA H200)", "met"]),
         ({"name": "latency/ssd_mamba2", "batch": 1, "figure": 2.0, "device": "CPU (x86_64, 1 device)"}, ["met"]),
     ]
     for rec, statuses in cases:
