@@ -90,9 +90,9 @@ queue() {  # NAME ARGS...
   python3 -m mjx_quad.checkpoint export $dir $OUT/$name.tar.gz 2>&1 | F | tail -1
   finished $dir
 }
-# QUEUE picks the runs (default: shared transformer); shared, transformer and bf16 have finished
-# (sessions 11 and 29), so the next call sets QUEUE="fast tvision mvision".
-for name in ${QUEUE:-shared transformer}; do
+# QUEUE picks the runs. The default is the unfinished ones: shared, transformer and bf16 finished
+# in sessions 11 and 29, and on a fresh machine with nothing carried, naming them would retrain them.
+for name in ${QUEUE:-fast tvision mvision}; do
   case $name in
     shared) queue shared --model ssd_mamba2 model.shared_trunk=True || break ;;
     transformer) queue transformer --model transformer model.fused_actor_critic=True || break ;;
