@@ -367,16 +367,17 @@ def _target_rows(rec: dict) -> list[tuple[str, str]]:
     for pattern, field, op, bound, text, card in TARGETS:
         if not re.search(pattern, rec["name"]) or field not in rec:
             continue
+        if pattern.startswith("env/") and rec["batch"] < 4096:
+            continue
+        # The target applies, but this record can give it no verdict:
         if card and card not in rec["device"]:
             rows.append((text, f"n/a (measured on {rec['device']})"))
             continue
-        if pattern.startswith("env/") and rec["batch"] < 4096:
-            continue
-        if bound is None:  # latency: the bound depends on the device
-            bound = 5.0 if rec["device"].startswith("CPU") else 1.0
         if field == "compile_s" and rec.get("compile_cached"):
             rows.append((text, "n/a (compile was a cache hit)"))
             continue
+        if bound is None:  # latency: the bound depends on the device
+            bound = 5.0 if rec["device"].startswith("CPU") else 1.0
         value = rec[field]
         met = value >= bound if op == ">=" else value <= bound
         rows.append((text, "met" if met else "missed"))
