@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import gzip
 import json
 import sys
 from pathlib import Path
@@ -179,12 +180,26 @@ def evaluate_run(run_dir: Path, scene: str, episodes: int) -> dict:
     return result
 
 
+def metrics_log(run_dir: Path) -> Path | None:
+    """A run's metrics log: `metrics.jsonl` as `train` writes it, else `metrics.jsonl.gz` (the
+    committed results keep it gzipped, 5x smaller, so the tree stays within the GPU carry); None
+    if neither exists."""
+    for name in ("metrics.jsonl", "metrics.jsonl.gz"):
+        if (run_dir / name).is_file():
+            return run_dir / name
+    return None
+
+
 def learning_curves(run_dir: Path, key: str = "episode/return", smooth: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(iterations,) env steps and (iterations, seeds) values of `key`, NaN where no episode ended.
 
     smooth > 1: per-seed mean over the episodes that ended in the last `smooth` iterations (a
     trailing window weighted by episode count), since one iteration ends only a few episodes."""
-    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    log = metrics_log(run_dir)
+    if log is None:
+        fail(f"{run_dir}: no metrics.jsonl or metrics.jsonl.gz in it")
+    text = gzip.decompress(log.read_bytes()).decode() if log.suffix == ".gz" else log.read_text()
+    rows = [json.loads(line) for line in text.splitlines()]
     steps = np.asarray([r["env_steps"] for r in rows], float)
     values = np.asarray([r[key] for r in rows], float).reshape(len(rows), -1)
     episodes = np.asarray([r["episodes"] for r in rows], float).reshape(len(rows), -1)

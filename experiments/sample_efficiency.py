@@ -11,7 +11,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from common import RESULTS, fail, learning_curves, output_dir, parser, plot_curves, positive_int, write_table
+from common import RESULTS, fail, learning_curves, metrics_log, output_dir, parser, plot_curves, positive_int, write_table
 
 
 def fraction(text: str) -> float:
@@ -33,9 +33,9 @@ def main(argv=None) -> Path:
     args = p.parse_args(argv)
     runs = Path(args.runs or RESULTS / "baselines" / "runs")
     out = output_dir(args.out, RESULTS / "sample_efficiency")
-    names = sorted(d.name for d in runs.iterdir() if (d / "metrics.jsonl").exists()) if runs.is_dir() else []
+    names = sorted(d.name for d in runs.iterdir() if d.is_dir() and metrics_log(d)) if runs.is_dir() else []
     if not names:
-        fail(f"--runs {runs}: no runs in it (expected {runs}/<name>/metrics.jsonl); run experiments/baselines.py first")
+        fail(f"--runs {runs}: no runs in it (expected {runs}/<name>/metrics.jsonl or metrics.jsonl.gz); run experiments/baselines.py first")
     out.mkdir(parents=True, exist_ok=True)  # only now: refused input leaves no empty --out behind
     ret = {n: learning_curves(runs / n, "episode/return", args.smooth) for n in names}
     dist = {n: learning_curves(runs / n, "episode/distance", args.smooth) for n in names}

@@ -12,13 +12,16 @@
 #       fast         the same at 4,096 envs x 4 steps (the first loop past 100k env steps/s: does it learn?)
 #       tvision      Transformer Vision-Only, fused networks (experiment 1's next missing baseline)
 #       mvision      Mamba2 Vision-Only, fused networks (experiment 1's last missing baseline)
+#       seeds_bf16   shared trunk + bf16, seeds 1-2 in one program (49 M env steps, ~9 min on an H100)
+#       seeds_paper  two networks (fused), seeds 1-2 in one program (49 M env steps, ~15 min)
 #  BENCH=levers replaces step 1: the fastest configuration with its time breakdown before and after
 #     the parallel dart throwing, then 4,096 envs x 4 steps, once per machine (runs/g16/levers.done);
 #     carry runs/base_src too (see below).
 #  BENCH=pair replaces step 1: the fastest configuration at 4,096 x 4 and at 2,048 x 8, headline
 #     figures only (~200 s), once per machine (runs/g16/pair.done): the 100k target on this card.
 #     Every run is exported to $OUT/NAME.tar.gz when its call ends (finished or not).
-#   run: BENCH=pair QUEUE="fast tvision mvision" TOTAL=585 bash experiments/gpu/session16.sh
+#   run: BENCH=pair QUEUE=seeds_bf16 TOTAL=585 bash experiments/gpu/session16.sh (an H100; on an
+#        H200: SKIP_BENCH=1, the target names an H100)
 #   short budget: BENCH=pair QUEUE=none TOTAL=260 (4,096 x 4 and 2,048 x 8 only; TOTAL=170: 4,096 x 4)
 #   (levers, done in session 29: BENCH=levers LEVERS_FAST=1 QUEUE=none TOTAL=330, before / after / 4,096 x 4)
 #   carry: [".whl"] (plus "runs/base_src" for BENCH=levers, "runs/carry" to resume an exported run)
@@ -88,11 +91,19 @@ queue() {  # NAME ARGS...
     timeout $((limit + 80)) python3 -m mjx_quad.train --env thin --run-dir $dir --time-limit $limit $T "$@" 2>&1 | F | tee -a $OUT/train_$name.log | grep -E "compiled|done|limit|rror"
   fi
   python3 -m mjx_quad.checkpoint export $dir $OUT/$name.tar.gz 2>&1 | F | tail -1
+  # A returned file may hold 16 MB: a finished several-seed export goes back as its policy only
+  # (no learner: it can be evaluated, not resumed; a warm machine still holds the whole run).
+  if finished $dir && [ $(stat -c %s $OUT/$name.tar.gz) -gt 15000000 ]; then
+    local tmp=$(mktemp -d); tar -xzf $OUT/$name.tar.gz -C $tmp && rm $OUT/$name.tar.gz
+    tar -czf $OUT/${name}_policy.tar.gz -C $tmp --exclude='./checkpoints/*/learner' . && rm -rf $tmp
+    echo "exported $OUT/${name}_policy.tar.gz ($(stat -c %s $OUT/${name}_policy.tar.gz) bytes, policy only)"
+  fi
   finished $dir
 }
 # QUEUE picks the runs. The default is the unfinished ones: shared, transformer and bf16 finished
-# in sessions 11 and 29, and on a fresh machine with nothing carried, naming them would retrain them.
-for name in ${QUEUE:-fast tvision mvision}; do
+# in sessions 11 and 29, fast, tvision and mvision in session 32, and on a fresh machine with
+# nothing carried, naming them would retrain them.
+for name in ${QUEUE:-seeds_bf16 seeds_paper}; do
   case $name in
     shared) queue shared --model ssd_mamba2 model.shared_trunk=True || break ;;
     transformer) queue transformer --model transformer model.fused_actor_critic=True || break ;;
@@ -100,8 +111,13 @@ for name in ${QUEUE:-fast tvision mvision}; do
     fast) queue fast --model ssd_mamba2 $FAST || break ;;
     tvision) queue tvision --model transformer_vision model.fused_actor_critic=True || break ;;
     mvision) queue mvision --model mamba2_vision model.fused_actor_critic=True || break ;;
+    # Seeds 1-2 beside the seed-0 runs already done (3 per setting), for the shared trunk vs two
+    # networks question. Two, not more: a run must finish within one session, since a several-seed
+    # export with its learner is too big to carry to a fresh machine.
+    seeds_bf16) queue seeds_bf16 --model ssd_mamba2 $BEST --seed 1 --num-seeds 2 || break ;;
+    seeds_paper) queue seeds_paper --model ssd_mamba2 model.fused_actor_critic=True --seed 1 --num-seeds 2 || break ;;
     none) ;;
-    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer, bf16, fast, tvision, mvision, none"; break ;;
+    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer, bf16, fast, tvision, mvision, seeds_bf16, seeds_paper, none"; break ;;
   esac
 done
 ls -la $OUT; echo "elapsed ${SECONDS}s"
