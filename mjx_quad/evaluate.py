@@ -1,6 +1,10 @@
 """`python -m mjx_quad.evaluate`: the paper's metrics for a trained policy, on any scene.
 
     python -m mjx_quad.evaluate --checkpoint runs/thin_ssd_mamba2_s0 --env rugged --episodes 64
+    python -m mjx_quad.evaluate --checkpoint runs/thin_ssd_mamba2_s0 --env flat env.scene.wall_y=3.1
+
+The second is a probe: `flat` with `thin`'s side walls added (env.scene.FIELD=VALUE overrides change
+the evaluation scene's layout, nothing else).
 
 All episodes run in parallel on the device, one per environment, for a full episode (999 steps) or
 until they end. Domain randomisation is off unless --randomize; obstacles are at full density.
@@ -40,15 +44,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-seed", type=int, default=1234, help="seed of the evaluation layouts")
     p.add_argument("--video", default=None, help="write seed 0, episode 0 as .gif (or .mp4 with imageio-ffmpeg)")
     p.add_argument("--json", default=None, help="write the results as JSON here")
+    p.add_argument("scene_overrides", nargs="*", metavar="env.scene.FIELD=VALUE",
+                   help="change the evaluation scene's layout, e.g. env.scene.wall_y=3.1 (walls on `flat`), "
+                        "env.scene.obstacle=none, env.scene.num_goals=0; the robot, camera, reward and "
+                        "observations stay the trained ones")  # fmt: skip
     return p
 
 
 def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, seeds: int | None = None,
              max_steps: int | None = None, deterministic: bool = True, randomize: bool = False,
-             eval_seed: int = 1234, record: bool = False) -> dict:  # fmt: skip
+             eval_seed: int = 1234, record: bool = False, scene_overrides: tuple[str, ...] = ()) -> dict:  # fmt: skip
     """Runs the evaluation; returns {"per_seed": [...], "summary": {...}, "spread": "seeds" or "episodes",
     "trajectory": ... if record}. Each metric is {"mean", "std", "n"}: per seed over its episodes; in the
-    summary over seeds, or over episodes when there is one seed."""
+    summary over seeds, or over episodes when there is one seed. `scene_overrides` ("env.scene.FIELD=VALUE")
+    change the named scene's layout, as probes of what a policy reacts to (walls on `flat`, say)."""
     import jax
 
     from mjx_quad.checkpoint import load_policy
@@ -58,12 +67,18 @@ def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, s
             raise ValueError(f"{flag}={value} must be > 0")
     if env_name is not None and env_name not in SCENES:
         raise ValueError(f"unknown env {env_name!r}; valid: {', '.join(SCENES)}")
+    for item in scene_overrides:  # the policy was trained on this robot, camera and observation layout
+        if not item.strip().startswith("env.scene."):
+            raise ValueError(f"override {item!r}: evaluation may change only the scene (env.scene.FIELD=VALUE)")
     first = load_policy(checkpoint, 0, deterministic)
     train_cfg = first.config
     env_name = env_name or train_cfg.env.scene_name
     env_cfg = dataclasses.replace(train_cfg.env, scene_name=env_name, scene=SCENES[env_name])
     # Keep the trained robot and camera; evaluate on the named scene at its full obstacle density.
     env_cfg = apply_overrides(env_cfg, [f"randomization.enabled={randomize}", "curriculum.enabled=False"])
+    if scene_overrides:  # applied on the run config, so errors name the full path (env.scene.FIELD)
+        env_cfg = apply_overrides(dataclasses.replace(train_cfg, env=env_cfg), list(scene_overrides)).env
+        env_cfg.validate()
     steps = env_cfg.termination.episode_length if max_steps is None else max_steps
     if steps > env_cfg.termination.episode_length:
         raise ValueError(f"--max-steps={steps} exceeds the episode length {env_cfg.termination.episode_length}")
@@ -88,8 +103,8 @@ def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, s
         k: _mean_std([p[k]["mean"] for p in per_seed if p[k]["mean"] is not None]) for k in per_seed[0]}  # fmt: skip
     out = {"checkpoint": str(checkpoint), "step": first.step, "train_env": train_cfg.env.scene_name, "env": env_name,
            "backbone": train_cfg.model.backbone, "episodes": episodes, "seeds": num_seeds, "steps": steps,
-           "deterministic": deterministic, "randomize": randomize, "per_seed": per_seed, "spread": spread,
-           "summary": summary}  # fmt: skip
+           "deterministic": deterministic, "randomize": randomize, "scene_overrides": list(scene_overrides),
+           "per_seed": per_seed, "spread": spread, "summary": summary}  # fmt: skip
     if record:
         out["trajectory"] = trajectory
         out["env_object"] = env
@@ -192,6 +207,8 @@ def format_table(result: dict) -> str:
     head = f"{result['backbone']} trained on {result['train_env']}, evaluated on {result['env']} " \
            f"({result['seeds']} seed(s) x {result['episodes']} episodes, {result['steps']} steps, " \
            f"{'deterministic' if result['deterministic'] else 'stochastic'})"  # fmt: skip
+    if result.get("scene_overrides"):
+        head += f", with {' '.join(result['scene_overrides'])}"
     rows = [("Return", cell("return")), ("Collision Times", cell("collision_times")),
             ("Distance Moved (m)", cell("distance")), ("Spheres collected", cell("spheres")),
             ("Fall rate", cell("fall_rate")), ("Episode length", cell("episode_length"))]  # fmt: skip
@@ -276,7 +293,7 @@ VIDEO_FORMATS = (".gif", ".mp4")
 
 def main(argv: list[str] | None = None) -> int:
     apply_default_xla_flags()
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_intermixed_args(argv)  # overrides may sit between options
     from mjx_quad.checkpoint import CheckpointError, write_text_atomic
 
     if args.video:
@@ -292,7 +309,8 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         result = evaluate(args.checkpoint, args.env, args.episodes, args.seeds, args.max_steps, args.deterministic,
-                          args.randomize, args.eval_seed, record=bool(args.video))  # fmt: skip
+                          args.randomize, args.eval_seed, record=bool(args.video),
+                          scene_overrides=tuple(args.scene_overrides))  # fmt: skip
     except (CheckpointError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -126,6 +126,14 @@ def test_zero_shot_refuses_zero_episodes(capsys, tmp_path):
     assert "--episodes: expected an integer > 0, got '0'" in refused(capsys, tmp_path, zero_shot.main, *argv)
 
 
+@pytest.mark.parametrize("scenes, named", [("thin", "'thin'"), ("flat,foo", "'foo'"), (",", "','")])
+def test_zero_shot_refuses_a_scene_it_cannot_transfer_to(capsys, tmp_path, scenes, named):
+    run_dir(tmp_path / "runs" / "ssd_mamba2")
+    argv = ("--runs", str(tmp_path / "runs"), "--scenes", scenes, "--out", str(tmp_path / "out"))
+    line = refused(capsys, tmp_path, zero_shot.main, *argv)
+    assert "--scenes" in line and named in line and "rugged, sphere, flat, moving" in line, line
+
+
 @pytest.mark.parametrize(
     "argv, named",
     [

@@ -5,6 +5,7 @@ writing the evaluation's JSON (and video, where MuJoCo can render offscreen)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -91,6 +92,9 @@ def test_unknown_video_format_fails_at_once_and_writes_nothing(smoke, tmp_path):
         (["--max-steps", "0"], "error: --max-steps=0 must be > 0"),
         (["--episodes", "-2"], "error: --episodes=-2 must be > 0"),
         (["--env", "mars"], "error: unknown env 'mars'; valid: thin, rugged, sphere, flat, moving"),
+        (["env.scene.foo=1"], "error: unknown config field 'env.scene.foo'; SceneConfig has: terrain, obstacle,"),
+        (["env.depth.height=8"], "error: override 'env.depth.height=8': evaluation may change only the scene"),
+        (["--env", "flat", "env.scene.obstacle=cube"], "error: unknown env.scene.obstacle 'cube'; valid: none, pillar"),
     ],
 )
 def test_bad_evaluation_input_fails_before_evaluating_and_writes_nothing(smoke, args, message, tmp_path, monkeypatch,
@@ -103,6 +107,27 @@ def test_bad_evaluation_input_fails_before_evaluating_and_writes_nothing(smoke, 
     lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert lines == [lines[0]] and lines[0].startswith(message), lines
     assert not any(tmp_path.iterdir())
+
+
+def test_scene_overrides_change_only_the_evaluation_scene(smoke, monkeypatch):
+    # Walls on the empty plane: the probe of session 32 (what does a thin-trained policy walk towards?).
+    from mjx_quad import evaluate
+    from mjx_quad.checkpoint import read_config
+    from mjx_quad.config import SCENES
+
+    seen = {}
+
+    def capture(train_cfg, env_cfg, *args):
+        seen["env"] = env_cfg
+        raise RuntimeError("captured")
+
+    monkeypatch.setattr(evaluate, "_eval_program", capture)
+    with pytest.raises(RuntimeError, match="captured"):
+        evaluate.evaluate(str(smoke.run), "flat", episodes=2, scene_overrides=("env.scene.wall_y=3.1",))
+    trained, env = read_config(smoke.run).env, seen["env"]
+    assert env.scene_name == "flat" and env.scene.wall_y == 3.1
+    assert dataclasses.replace(env.scene, wall_y=0.0) == SCENES["flat"]  # nothing else of the scene moved
+    assert (env.robot, env.depth, env.reward) == (trained.robot, trained.depth, trained.reward)
 
 
 def test_an_export_archive_as_checkpoint_says_to_unpack_it(smoke, tmp_path, monkeypatch, capsys):
