@@ -14,6 +14,7 @@
 #       mvision      Mamba2 Vision-Only, fused networks (experiment 1's last missing baseline)
 #       seeds_bf16   shared trunk + bf16, seeds 1-2 in one program (49 M env steps, ~9 min on an H100)
 #       seeds_paper  two networks (fused), seeds 1-2 in one program (49 M env steps, ~15 min)
+#       nowalls      two networks (fused) on `thin` without its side walls (~8 min; the walls probe)
 #  BENCH=levers replaces step 1: the fastest configuration with its time breakdown before and after
 #     the parallel dart throwing, then 4,096 envs x 4 steps, once per machine (runs/g16/levers.done);
 #     carry runs/base_src too (see below).
@@ -116,8 +117,12 @@ for name in ${QUEUE:-seeds_bf16 seeds_paper}; do
     # export with its learner is too big to carry to a fresh machine.
     seeds_bf16) queue seeds_bf16 --model ssd_mamba2 $BEST --seed 1 --num-seeds 2 || break ;;
     seeds_paper) queue seeds_paper --model ssd_mamba2 model.fused_actor_critic=True --seed 1 --num-seeds 2 || break ;;
+    # `thin` without its side walls: on `flat` the thin-trained SSD-Mamba2 policies stop or walk
+    # backwards, and put the walls back and they walk forward (session 32). Does a policy trained
+    # without them walk forward by itself, and still as far on `thin`?
+    nowalls) queue nowalls --model ssd_mamba2 model.fused_actor_critic=True env.scene.wall_y=0.0 || break ;;
     none) ;;
-    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer, bf16, fast, tvision, mvision, seeds_bf16, seeds_paper, none"; break ;;
+    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer, bf16, fast, tvision, mvision, seeds_bf16, seeds_paper, nowalls, none"; break ;;
   esac
 done
 ls -la $OUT; echo "elapsed ${SECONDS}s"
