@@ -33,7 +33,7 @@ def main(argv=None) -> Path:
     args = p.parse_args(argv)
     runs = Path(args.runs or RESULTS / "baselines" / "runs")
     out = output_dir(args.out, RESULTS / "sample_efficiency")
-    names = sorted(d.name for d in runs.iterdir() if d.is_dir() and metrics_log(d)) if runs.is_dir() else []
+    names = sorted(d.name for d in runs.iterdir() if metrics_log(d)) if runs.is_dir() else []
     if not names:
         fail(f"--runs {runs}: no runs in it (expected {runs}/<name>/metrics.jsonl or metrics.jsonl.gz); run experiments/baselines.py first")
     out.mkdir(parents=True, exist_ok=True)  # only now: refused input leaves no empty --out behind

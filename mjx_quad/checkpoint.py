@@ -251,12 +251,14 @@ def load_policy(path: str | Path, seed_index: int = 0, deterministic: bool = Tru
 RUN_FILES = (CONFIG_FILE, "metrics.jsonl", "summary.json")
 
 
-def export_policy(path: str | Path, out: str | Path) -> Path:
+def export_policy(path: str | Path, out: str | Path, learner: bool = True) -> Path:
     """Writes `out` (.tar.gz): a run directory holding `path`'s latest (or given) checkpoint step
     without its environments - the policy, learner, meta and config items - plus the run's config,
     metrics and summary. A few MB instead of the whole training state (~0.5 GB at 2,048 envs).
     Unpacked, it serves `load_policy` and `evaluate`, and `train --resume` continues the run from it
-    with fresh environments. Written to a temporary file, then renamed."""
+    with fresh environments. learner=False leaves out the learner item (the optimiser state, about
+    twice the policy): the archive then serves evaluation only. Written to a temporary file, then
+    renamed."""
     import tarfile
 
     out = Path(out)
@@ -274,7 +276,7 @@ def export_policy(path: str | Path, out: str | Path) -> Path:
                 if (run_dir / name).is_file():
                     tar.add(run_dir / name, arcname=name)
             for item in sorted(step_dir.iterdir()):
-                if item.name != "state":
+                if item.name != "state" and (learner or item.name != "learner"):
                     tar.add(item, arcname=f"{CHECKPOINT_SUBDIR}/{step}/{item.name}")
         os.replace(tmp, out)
     finally:
@@ -283,7 +285,8 @@ def export_policy(path: str | Path, out: str | Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python -m mjx_quad.checkpoint export RUN_DIR OUT.tar.gz`: a run without its environments."""
+    """`python -m mjx_quad.checkpoint export [--policy-only] RUN_DIR OUT.tar.gz`: a run without its
+    environments (and, with --policy-only, without its optimiser state: for evaluation only)."""
     import argparse
     import sys
 
@@ -291,9 +294,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("command", choices=("export",))
     p.add_argument("checkpoint", help="run directory or checkpoint step directory")
     p.add_argument("out", help="archive to write (.tar.gz); unpack it and pass the folder to evaluate")
+    p.add_argument("--policy-only", action="store_true", help="leave out the learner item: evaluable, not resumable")
     args = p.parse_args(argv)
     try:
-        out = export_policy(args.checkpoint, args.out)
+        out = export_policy(args.checkpoint, args.out, learner=not args.policy_only)
     except CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

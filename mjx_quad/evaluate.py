@@ -75,10 +75,10 @@ def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, s
     env_name = env_name or train_cfg.env.scene_name
     env_cfg = dataclasses.replace(train_cfg.env, scene_name=env_name, scene=SCENES[env_name])
     # Keep the trained robot and camera; evaluate on the named scene at its full obstacle density.
-    env_cfg = apply_overrides(env_cfg, [f"randomization.enabled={randomize}", "curriculum.enabled=False"])
-    if scene_overrides:  # applied on the run config, so errors name the full path (env.scene.FIELD)
-        env_cfg = apply_overrides(dataclasses.replace(train_cfg, env=env_cfg), list(scene_overrides)).env
-        env_cfg.validate()
+    # Applied on the run config, so errors name the full path (env.scene.FIELD).
+    env_cfg = apply_overrides(dataclasses.replace(train_cfg, env=env_cfg), [
+        f"env.randomization.enabled={randomize}", "env.curriculum.enabled=False", *scene_overrides]).env  # fmt: skip
+    env_cfg.validate()
     steps = env_cfg.termination.episode_length if max_steps is None else max_steps
     if steps > env_cfg.termination.episode_length:
         raise ValueError(f"--max-steps={steps} exceeds the episode length {env_cfg.termination.episode_length}")

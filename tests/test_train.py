@@ -268,3 +268,17 @@ def test_exported_policy_loads_and_acts_like_the_run(finished_run, tmp_path):
     with pytest.raises(checkpoint.CheckpointError, match=r"must end in \.tar\.gz"):
         checkpoint.export_policy(finished_run, tmp_path / "policy.zip")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["copy", "policy.tar.gz"]  # no partial archive
+
+
+def test_a_policy_only_export_leaves_out_the_learner_and_loads(finished_run, tmp_path):
+    import tarfile
+
+    archive = checkpoint.export_policy(finished_run, tmp_path / "policy.tar.gz", learner=False)
+    with tarfile.open(archive) as tar:
+        assert not any("/learner" in n for n in tar.getnames())
+        tar.extractall(tmp_path / "copy", **({"filter": "data"} if hasattr(tarfile, "data_filter") else {}))
+    original, copy = checkpoint.load_policy(finished_run), checkpoint.load_policy(tmp_path / "copy")
+    assert copy.step == original.step
+    for a, b in zip(jax.tree.leaves((original.params, original.normalizer)), jax.tree.leaves((copy.params, copy.normalizer))):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # Resuming it is refused ("holds a policy only"): test_an_exported_run_resumes_... covers that.

@@ -95,9 +95,8 @@ queue() {  # NAME ARGS...
   # A returned file may hold 16 MB: a finished several-seed export goes back as its policy only
   # (no learner: it can be evaluated, not resumed; a warm machine still holds the whole run).
   if finished $dir && [ $(stat -c %s $OUT/$name.tar.gz) -gt 15000000 ]; then
-    local tmp=$(mktemp -d); tar -xzf $OUT/$name.tar.gz -C $tmp && rm $OUT/$name.tar.gz
-    tar -czf $OUT/${name}_policy.tar.gz -C $tmp --exclude='./checkpoints/*/learner' . && rm -rf $tmp
-    echo "exported $OUT/${name}_policy.tar.gz ($(stat -c %s $OUT/${name}_policy.tar.gz) bytes, policy only)"
+    rm $OUT/$name.tar.gz
+    python3 -m mjx_quad.checkpoint export --policy-only $dir $OUT/${name}_policy.tar.gz 2>&1 | F | tail -1
   fi
   finished $dir
 }
