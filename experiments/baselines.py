@@ -2,7 +2,12 @@
 `thin`, N seeds each (vmapped in one program), evaluated on `thin`.
 
     python experiments/baselines.py --seeds 10          # GPU: the paper's budget per backbone
+    python experiments/baselines.py --seeds 10 --seeds-per-run 2   # the same, 2 seeds per program
     python experiments/baselines.py --quick             # CPU: tiny, SSD-Mamba2 only
+
+--seeds-per-run K trains each backbone's seeds as seed groups runs/<backbone>/seeds_0-1, ... of K
+seeds each, for GPU jobs too short for one program of all of them: run the same command again and
+it goes on with the first unfinished group. The table and curves pool the groups.
 """
 
 from __future__ import annotations
@@ -16,14 +21,14 @@ from common import (
     QUICK_BACKBONES,
     RESULTS,
     backbone_list,
-    evaluate_run,
+    evaluate_seeds,
     fmt,
     learning_curves,
     output_dir,
     parser,
     plot_curves,  # fmt: skip
     positive_int,
-    train_run,
+    train_setting,
     write_table,
 )
 
@@ -37,14 +42,17 @@ def main(argv=None) -> Path:
                    help=f"comma-separated subset of {', '.join(BACKBONES)}")  # fmt: skip
     p.add_argument("--total-steps", type=positive_int, default=None, help="default: the paper's 24.6 M")
     p.add_argument("--episodes", type=positive_int, default=32)
+    p.add_argument("--seeds-per-run", type=positive_int, default=None,
+                   help="seeds per training program (seed groups; default: all of them in one)")
     args = p.parse_args(argv)
     out = output_dir(args.out, RESULTS / "baselines")
     backbones = args.backbones or (QUICK_BACKBONES if args.quick else BACKBONES)
     seeds, episodes = (2, 4) if args.quick else (args.seeds, args.episodes)
     rows, curves, results = [], {}, {}
     for backbone in backbones:
-        run = train_run(out / "runs" / backbone, "thin", backbone, seeds, args.quick, total_steps=args.total_steps)
-        result = evaluate_run(run, "thin", episodes)
+        run = train_setting(out / "runs" / backbone, "thin", backbone, seeds, args.seeds_per_run, args.quick,
+                            total_steps=args.total_steps)  # fmt: skip
+        result = evaluate_seeds(run, "thin", episodes)
         results[backbone] = result["summary"]
         s = result["summary"]
         paper = PAPER["thin"][backbone]

@@ -103,17 +103,81 @@ def backbone_runs(runs: Path, scene: str = "thin") -> list[str]:
         fail(f"--runs {runs} is not a directory of runs ({expected}); run experiments/baselines.py first")
     if (runs / CONFIG_FILE).exists():
         fail(f"--runs {runs} is one run, not a directory of runs; {expected}")
-    found = sorted(d for d in runs.iterdir() if (d / CONFIG_FILE).exists() or (d / "summary.json").exists())
+    found = sorted(d for d in runs.iterdir() if is_run(d) or holds_runs(d))
     if not found:
         fail(f"--runs {runs} holds no runs; {expected}")
     for run in found:
         if run.name not in BACKBONES:
             fail(f"--runs {runs}: run folder {run} is not named after a backbone; {expected}")
-        cfg = finished_run_config(runs, run)
+        group = seed_groups(run, runs)[0]  # all the groups of one setting share backbone and scene
+        cfg = finished_run_config(runs, group)
         if (cfg.model.backbone, cfg.env.scene_name) != (run.name, scene):
-            fail(f"--runs {runs}: {run} is a {cfg.model.backbone!r} run trained on {cfg.env.scene_name!r}; "
+            fail(f"--runs {runs}: {group} is a {cfg.model.backbone!r} run trained on {cfg.env.scene_name!r}; "
                  f"need {run.name!r} trained on {scene!r}")  # fmt: skip
     return [run.name for run in found]
+
+
+def is_run(path: Path) -> bool:
+    """Whether `path` is one training run's directory (a config or a summary in it)."""
+    from mjx_quad.checkpoint import CONFIG_FILE
+
+    return (path / CONFIG_FILE).exists() or (path / "summary.json").exists()
+
+
+def holds_runs(path: Path) -> bool:
+    """Whether `path` is a folder of runs (seed groups of one setting)."""
+    return path.is_dir() and any(d.is_dir() and is_run(d) for d in path.iterdir())
+
+
+# A setting's seeds may be trained as several runs, "seed groups" (runs/<backbone>/seeds_0-1,
+# seeds_2-3, ...), where one program of all of them does not fit a GPU job; the tables and curves
+# pool them. Groups may differ in these fields only: the train section is seeds and bookkeeping
+# (logging, checkpoint intervals), and the two networks computed fused or one after the other are
+# the same maths.
+GROUP_FREE_FIELDS = ("train.", "model.fused_actor_critic")
+
+
+def seed_groups(setting: Path, runs: Path | None = None) -> list[Path]:
+    """The finished runs holding one setting's seeds, by first seed: [setting] when it is a run (all
+    its seeds in one program), else the runs inside it (seed groups). Fails at once, naming them,
+    when a group is unfinished, when two differ in more than GROUP_FREE_FIELDS, or share a seed.
+    `runs` (the --runs folder, for the messages) defaults to setting's parent."""
+    from mjx_quad.config import to_dict
+
+    runs = runs or setting.parent
+    if is_run(setting):
+        finished_run_config(runs, setting)
+        return [setting]
+    groups = sorted(d for d in setting.iterdir() if d.is_dir() and is_run(d)) if setting.is_dir() else []
+    if not groups:
+        fail(f"{setting}: neither a run nor a folder of runs (seed groups); train it first")
+    configs = {g: finished_run_config(runs, g) for g in groups}
+    groups.sort(key=lambda g: configs[g].train.seed)
+    flat = {g: _flatten(to_dict(configs[g])) for g in groups}
+    first = groups[0]
+    for g in groups[1:]:
+        differ = [k for k in sorted(flat[first].keys() | flat[g].keys())
+                  if flat[first].get(k) != flat[g].get(k) and not k.startswith(GROUP_FREE_FIELDS)]  # fmt: skip
+        if differ:
+            k = differ[0]
+            fail(f"{setting}: seed groups {first.name} and {g.name} are different settings "
+                 f"({k}={flat[first].get(k)!r} vs {flat[g].get(k)!r}); a folder of seed groups holds one setting")  # fmt: skip
+    for a, b in zip(groups, groups[1:]):
+        ta, tb = configs[a].train, configs[b].train
+        if ta.seed + ta.num_seeds > tb.seed:
+            fail(f"{setting}: seed groups {a.name} (seeds {ta.seed}-{ta.seed + ta.num_seeds - 1}) and {b.name} "
+                 f"(seeds {tb.seed}-{tb.seed + tb.num_seeds - 1}) share a seed")  # fmt: skip
+    return groups
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
 
 
 def finished_run_config(runs: Path, run: Path):
@@ -142,14 +206,15 @@ def quick_overrides(quick: bool) -> list[str]:
 
 
 def train_run(run_dir: Path, scene: str, backbone: str, seeds: int, quick: bool, frames: int = 4,
-              total_steps: int | None = None, extra: tuple[str, ...] = ()) -> Path:  # fmt: skip
-    """Trains (or reuses, when its summary exists) one multi-seed run; returns its directory."""
+              total_steps: int | None = None, extra: tuple[str, ...] = (), first_seed: int = 0) -> Path:  # fmt: skip
+    """Trains (or reuses, when its summary exists) one multi-seed run of seeds first_seed,
+    first_seed + 1, ...; returns its directory."""
     from mjx_quad import train
 
     if (run_dir / "summary.json").exists():
         return run_dir
-    args = ["--env", scene, "--model", backbone, "--num-seeds", str(seeds), "--frames", str(frames),
-            "--run-dir", str(run_dir), "--overwrite"]  # fmt: skip
+    args = ["--env", scene, "--model", backbone, "--num-seeds", str(seeds), "--seed", str(first_seed),
+            "--frames", str(frames), "--run-dir", str(run_dir), "--overwrite"]  # fmt: skip
     if quick:
         args += ["--preset", "smoke"]
     if total_steps is not None:  # 0 is refused by train, not read as "the default"
@@ -158,6 +223,39 @@ def train_run(run_dir: Path, scene: str, backbone: str, seeds: int, quick: bool,
     if code != 0:
         raise RuntimeError(f"training {backbone} on {scene} failed with exit code {code}")
     return run_dir
+
+
+def train_setting(setting: Path, scene: str, backbone: str, seeds: int, seeds_per_run: int | None, quick: bool,
+                  frames: int = 4, total_steps: int | None = None) -> Path:  # fmt: skip
+    """Trains (or reuses) one setting's `seeds` seeds; returns `setting`. All in one program at
+    `setting` (seeds_per_run None, or >= seeds, or `setting` already one run), else as seed groups
+    setting/seeds_A-B of seeds_per_run seeds each, one after the other: a finished group is
+    reused, so an experiment stopped by a job's time limit goes on with the next group."""
+    if seeds_per_run is None or seeds_per_run >= seeds or is_run(setting):
+        return train_run(setting, scene, backbone, seeds, quick, frames, total_steps)
+    for first in range(0, seeds, seeds_per_run):
+        last = min(first + seeds_per_run, seeds) - 1
+        train_run(setting / f"seeds_{first}-{last}", scene, backbone, last - first + 1, quick, frames, total_steps,
+                  first_seed=first)  # fmt: skip
+    return setting
+
+
+def evaluate_seeds(setting: Path, scene: str, episodes: int) -> dict:
+    """The evaluation of a setting on `scene` pooled over its seed groups (see seed_groups):
+    {"summary", "per_seed", "groups"}, the summary over all their seeds as one run's would be.
+    Each group's figures come from (and are cached by) evaluate_run."""
+    from mjx_quad.evaluate import summary_over_seeds
+
+    groups = seed_groups(setting)
+    per_seed = [s for g in groups for s in evaluate_run(g, scene, episodes)["per_seed"]]
+    return {"summary": summary_over_seeds(per_seed), "per_seed": per_seed, "groups": [g.name for g in groups]}
+
+
+def total_seeds(setting: Path) -> int:
+    """How many seeds a setting's runs hold, over its seed groups."""
+    from mjx_quad.checkpoint import read_config
+
+    return sum(read_config(g).train.num_seeds for g in seed_groups(setting))
 
 
 def evaluate_run(run_dir: Path, scene: str, episodes: int) -> dict:
@@ -196,6 +294,8 @@ def learning_curves(run_dir: Path, key: str = "episode/return", smooth: int = 1)
     smooth > 1: per-seed mean over the episodes that ended in the last `smooth` iterations (a
     trailing window weighted by episode count), since one iteration ends only a few episodes."""
     log = metrics_log(run_dir)
+    if log is None and holds_runs(run_dir):
+        return _pooled_curves([learning_curves(g, key, smooth) for g in seed_groups(run_dir)], run_dir)
     if log is None:
         fail(f"{run_dir}: no metrics.jsonl or metrics.jsonl.gz in it")
     text = gzip.decompress(log.read_bytes()).decode() if log.suffix == ".gz" else log.read_text()
@@ -213,22 +313,38 @@ def learning_curves(run_dir: Path, key: str = "episode/return", smooth: int = 1)
     return steps, np.where(episodes > 0, values, np.nan)
 
 
+def _pooled_curves(curves: list[tuple[np.ndarray, np.ndarray]], setting: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Seed groups' curves side by side, (steps,) and (steps, all seeds), on the env steps that every
+    group logged (groups may log at different intervals; their settings are the same)."""
+    common = curves[0][0]
+    for steps, _ in curves[1:]:
+        common = np.intersect1d(common, steps)
+    if len(common) < min(len(s) for s, _ in curves) // 32 + 1:
+        fail(f"{setting}: its seed groups logged at too few env steps in common ({len(common)})")
+    return common, np.concatenate([v[np.isin(s, common)] for s, v in curves], axis=1)
+
+
 def plot_curves(curves: dict[str, tuple[np.ndarray, np.ndarray]], path: Path, ylabel: str, title: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    for name, (steps, values) in curves.items():
+    # Past 10 curves the default colour cycle repeats: two runs would share a colour.
+    colours = plt.cm.tab10.colors if len(curves) <= 10 else plt.cm.tab20.colors
+    fig, ax = plt.subplots(figsize=(7, 4.2) if len(curves) <= 6 else (9.5, 4.6))
+    for (name, (steps, values)), colour in zip(curves.items(), colours):
         with np.errstate(all="ignore"):
             mean, std = np.nanmean(values, axis=1), np.nanstd(values, axis=1)
-        ax.plot(steps, mean, label=name)
-        ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
+        ax.plot(steps, mean, label=name, color=colour)
+        ax.fill_between(steps, mean - std, mean + std, alpha=0.2, color=colour)
     ax.set_xlabel("environment steps")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
-    ax.legend()
+    if len(curves) <= 6:
+        ax.legend()
+    else:  # beside the axes, not over the curves
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -5,7 +5,8 @@ depth frames, evaluated on `thin`, `rugged` and `sphere`.
     python experiments/frame_ablation.py --seeds 10 --runs experiments/results/baselines/runs
 
 The 4-frame setting is the baselines' SSD-Mamba2 run; `--runs` reuses it from baselines.py's runs
-directory instead of training it again.
+directory instead of training it again (one run of all the seeds, or seed groups).
+`--seeds-per-run K` trains each frame length as seed groups of K seeds (see baselines.py).
 """
 
 from __future__ import annotations
@@ -16,22 +17,29 @@ from pathlib import Path
 from common import (
     PAPER_FRAMES,
     RESULTS,
-    evaluate_run,
+    evaluate_seeds,
     fail,
     finished_run_config,
+    holds_runs,
+    is_run,
     output_dir,
     parser,
     positive_int,
-    train_run,
+    seed_groups,
+    total_seeds,
+    train_setting,
     write_table,
 )
 
 
 def reusable_four_frame_run(runs: Path, seeds: int) -> Path:
-    """runs/ssd_mamba2, checked to be a finished 4-frame SSD-Mamba2 run on thin with `seeds` seeds."""
+    """runs/ssd_mamba2 (one run, or seed groups), checked to be finished 4-frame SSD-Mamba2 runs on
+    thin with `seeds` seeds in all."""
     run = runs / "ssd_mamba2"
-    cfg = finished_run_config(runs, run)
-    found = (cfg.model.backbone, cfg.env.scene_name, cfg.env.depth.frames, cfg.train.num_seeds)
+    if not (is_run(run) or holds_runs(run)):
+        finished_run_config(runs, run)  # fails, naming what is missing
+    cfg = finished_run_config(runs, seed_groups(run, runs)[0])
+    found = (cfg.model.backbone, cfg.env.scene_name, cfg.env.depth.frames, total_seeds(run))
     if found != ("ssd_mamba2", "thin", 4, seeds):
         fail(f"--runs {runs}: {run} is (backbone, scene, frames, seeds) = {found}; "
              f"need ('ssd_mamba2', 'thin', 4, {seeds})")  # fmt: skip
@@ -44,6 +52,8 @@ def main(argv=None) -> Path:
     p.add_argument("--total-steps", type=positive_int, default=None)
     p.add_argument("--episodes", type=positive_int, default=32)
     p.add_argument("--runs", default=None, help="baselines.py's runs directory: reuse its ssd_mamba2 run as the 4-frame row")
+    p.add_argument("--seeds-per-run", type=positive_int, default=None,
+                   help="seeds per training program (seed groups; default: all of them in one)")
     args = p.parse_args(argv)
     out = output_dir(args.out, RESULTS / "frame_ablation")
     frames_list, scenes = ((4, 2), ("thin",)) if args.quick else ((4, 8, 16), ("thin", "rugged", "sphere"))
@@ -54,11 +64,11 @@ def main(argv=None) -> Path:
         if frames == 4 and reused:
             run = reused
         else:
-            run = train_run(out / "runs" / f"frames{frames}", "thin", "ssd_mamba2", seeds, args.quick, frames=frames,
-                            total_steps=args.total_steps)  # fmt: skip
+            run = train_setting(out / "runs" / f"frames{frames}", "thin", "ssd_mamba2", seeds, args.seeds_per_run,
+                                args.quick, frames=frames, total_steps=args.total_steps)  # fmt: skip
         row = [frames]
         for scene in scenes:
-            s = evaluate_run(run, scene, episodes)["summary"]
+            s = evaluate_seeds(run, scene, episodes)["summary"]
             results.setdefault(str(frames), {})[scene] = s
             paper = PAPER_FRAMES.get(frames, {}).get(scene)
             ours = " / ".join("--" if s[k]["mean"] is None else f"{s[k]['mean']:.2f}"

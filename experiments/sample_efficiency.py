@@ -3,6 +3,9 @@ steps for every backbone of baselines.py, and the steps each needs to reach a fr
 final return.
 
     python experiments/sample_efficiency.py [--runs experiments/results/baselines/runs]
+
+A folder of seed groups in --runs (<name>/seeds_0-1, <name>/seeds_2-3, ...) is one curve over all
+their seeds.
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from common import RESULTS, fail, learning_curves, metrics_log, output_dir, parser, plot_curves, positive_int, write_table
+from common import RESULTS, fail, holds_runs, learning_curves, metrics_log, output_dir, parser, plot_curves, positive_int, write_table
 
 
 def fraction(text: str) -> float:
@@ -33,7 +36,7 @@ def main(argv=None) -> Path:
     args = p.parse_args(argv)
     runs = Path(args.runs or RESULTS / "baselines" / "runs")
     out = output_dir(args.out, RESULTS / "sample_efficiency")
-    names = sorted(d.name for d in runs.iterdir() if metrics_log(d)) if runs.is_dir() else []
+    names = sorted(d.name for d in runs.iterdir() if metrics_log(d) or holds_runs(d)) if runs.is_dir() else []
     if not names:
         fail(f"--runs {runs}: no runs in it (expected {runs}/<name>/metrics.jsonl or metrics.jsonl.gz); run experiments/baselines.py first")
     out.mkdir(parents=True, exist_ok=True)  # only now: refused input leaves no empty --out behind

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from common import PAPER, RESULTS, backbone_runs, evaluate_run, fmt, names, output_dir, parser, positive_int, write_table
+from common import PAPER, RESULTS, backbone_runs, evaluate_seeds, fmt, names, output_dir, parser, positive_int, write_table
 
 TRANSFER_SCENES = ("rugged", "sphere", "flat", "moving")  # every scene but the training one
 
@@ -32,7 +32,7 @@ def main(argv=None) -> Path:
     for scene in dict.fromkeys(args.scenes):  # each once, in the order given
         rows = []
         for backbone in backbones:
-            s = evaluate_run(runs / backbone, scene, episodes)["summary"]
+            s = evaluate_seeds(runs / backbone, scene, episodes)["summary"]
             results.setdefault(scene, {})[backbone] = s
             paper = PAPER.get(scene, {}).get(backbone) or (None, None, None)  # the paper has no flat or moving rows
             rows.append([backbone, fmt(s["return"]), fmt(s["collision_times"]), fmt(s["distance"]), fmt(s["fall_rate"]),

@@ -24,7 +24,7 @@ import sys
 import numpy as np
 
 from mjx_quad.cli import output_file_problem
-from mjx_quad.config import SCENES, apply_overrides
+from mjx_quad.config import SCENES, TrainConfig, apply_overrides
 from mjx_quad.xla_flags import apply_default_xla_flags
 
 
@@ -86,7 +86,9 @@ def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, s
     if num_seeds > train_cfg.train.num_seeds:
         raise ValueError(f"--seeds={num_seeds}: the checkpoint holds {train_cfg.train.num_seeds} seed(s)")
 
-    env, run = _eval_program(train_cfg, env_cfg, episodes, steps, deterministic)
+    # The train section (seeds, logging) does not change the program: keyed without it, the seed
+    # groups of one setting (experiments/common.seed_groups) share one compiled evaluation.
+    env, run = _eval_program(dataclasses.replace(train_cfg, train=TrainConfig()), env_cfg, episodes, steps, deterministic)
     per_seed, trajectory = [], None
     for s in range(num_seeds):
         policy = first if s == 0 else load_policy(checkpoint, s, deterministic)
@@ -96,11 +98,8 @@ def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, s
         per_seed.append(_summarise(totals, env))
         if record and s == 0:
             trajectory = {"state0": state0, "frames": frames}
-    # Over seeds the spread is that of the per-seed means (the paper's 10-seed tables); one seed has
-    # no spread over seeds, so its summary keeps the spread over episodes.
     spread = "seeds" if num_seeds > 1 else "episodes"
-    summary = per_seed[0] if num_seeds == 1 else {
-        k: _mean_std([p[k]["mean"] for p in per_seed if p[k]["mean"] is not None]) for k in per_seed[0]}  # fmt: skip
+    summary = summary_over_seeds(per_seed)
     out = {"checkpoint": str(checkpoint), "step": first.step, "train_env": train_cfg.env.scene_name, "env": env_name,
            "backbone": train_cfg.model.backbone, "episodes": episodes, "seeds": num_seeds, "steps": steps,
            "deterministic": deterministic, "randomize": randomize, "scene_overrides": list(scene_overrides),
@@ -170,6 +169,16 @@ def _eval_program(train_cfg, env_cfg, episodes: int, steps: int, deterministic: 
         return totals, jax.tree.map(lambda x: x[0], states), frames
 
     return env, run
+
+
+def summary_over_seeds(per_seed: list[dict]) -> dict:
+    """The summary of per-seed statistics (each metric {"mean", "std", "n"} over one seed's episodes).
+
+    Over seeds the spread is that of the per-seed means (the paper's 10-seed tables); one seed has
+    no spread over seeds, so its summary keeps the spread over episodes."""
+    if len(per_seed) == 1:
+        return per_seed[0]
+    return {k: _mean_std([p[k]["mean"] for p in per_seed]) for k in per_seed[0]}
 
 
 def _mean_std(values) -> dict:

@@ -18,12 +18,19 @@ def test_baselines_then_zero_shot_then_sample_efficiency(results):
     import sample_efficiency
     import zero_shot
 
-    out = baselines.main(["--quick", "--out", str(results / "baselines")])
+    # Its 2 seeds as seed groups of 1 (the frame ablation below trains one program of 2): the tables
+    # downstream pool the groups.
+    out = baselines.main(["--quick", "--seeds-per-run", "1", "--out", str(results / "baselines")])
+    assert sorted(d.name for d in (out / "runs" / "ssd_mamba2").iterdir()) == ["seeds_0-0", "seeds_1-1"]
     table = (out / "thin.md").read_text()
     assert "ssd_mamba2" in table and "537.67" in table  # ours beside the paper's
     assert (out / "learning_curves.png").stat().st_size > 1000
     summary = json.loads((out / "thin.json").read_text())
     assert set(summary) == {"ssd_mamba2"} and summary["ssd_mamba2"]["return"]["n"] == 2
+    per_group = [json.loads(next((out / "runs" / "ssd_mamba2" / g / "evaluations").iterdir()).read_text())
+                 for g in ("seeds_0-0", "seeds_1-1")]  # fmt: skip
+    means = [r["per_seed"][0]["distance"]["mean"] for r in per_group]
+    assert summary["ssd_mamba2"]["distance"]["mean"] == pytest.approx(sum(means) / 2)
 
     zs = zero_shot.main(["--quick", "--runs", str(out / "runs"), "--out", str(results / "zero_shot")])
     assert (zs / "rugged.md").exists() and (zs / "sphere.md").exists()
@@ -48,7 +55,7 @@ def test_frame_ablation_reuses_the_baseline_run_and_selectivity_maps_it(results)
     with pytest.raises(SystemExit, match="frames, seeds\\) = \\('ssd_mamba2', 'thin', 2, 2\\); need \\('ssd_mamba2', 'thin', 4, 2\\)"):
         frame_ablation.main(["--quick", "--runs", str(results / "swapped"), "--out", str(results / "bad")])
 
-    out = selectivity.main(["--quick", "--checkpoint", str(runs / "ssd_mamba2"), "--out", str(results / "sel")])
+    out = selectivity.main(["--quick", "--checkpoint", str(runs / "ssd_mamba2" / "seeds_0-0"), "--out", str(results / "sel")])
     summary = json.loads((out / "selectivity.json").read_text())
     assert {"layer_0/dt", "layer_1/gate"} <= set(summary)
     assert (out / "selectivity.png").stat().st_size > 1000

@@ -8,6 +8,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
 
+import common  # noqa: E402
 import zero_shot  # noqa: E402
 from conftest import smoke_config  # noqa: E402
 
@@ -25,10 +26,11 @@ def test_flat_and_rugged_tables(monkeypatch, tmp_path):
     def fake_evaluate(run_dir, scene, episodes):
         calls.append((run_dir.name, scene, episodes))
         distance = {"flat": -13.28, "rugged": 10.43}[scene]
-        return {"summary": {"return": {"mean": 2.0 * distance, "std": 1.0}, "collision_times": NO_COLLISIONS,
-                            "distance": {"mean": distance, "std": 0.5}, "fall_rate": {"mean": 0.03, "std": 0.0}}}  # fmt: skip
+        one_seed = {"return": {"mean": 2.0 * distance, "std": 1.0}, "collision_times": NO_COLLISIONS,
+                    "distance": {"mean": distance, "std": 0.5}, "fall_rate": {"mean": 0.03, "std": 0.0}}  # fmt: skip
+        return {"per_seed": [one_seed], "summary": one_seed}
 
-    monkeypatch.setattr(zero_shot, "evaluate_run", fake_evaluate)
+    monkeypatch.setattr(common, "evaluate_run", fake_evaluate)  # what zero_shot's evaluate_seeds calls per run
     out = zero_shot.main(["--runs", str(tmp_path / "runs"), "--scenes", "flat,rugged,flat", "--episodes", "3",
                           "--out", str(tmp_path / "out")])  # fmt: skip
     assert calls == [("ssd_mamba2", "flat", 3), ("ssd_mamba2", "rugged", 3)]

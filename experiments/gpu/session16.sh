@@ -12,19 +12,24 @@
 #       fast         the same at 4,096 envs x 4 steps (the first loop past 100k env steps/s: does it learn?)
 #       tvision      Transformer Vision-Only, fused networks (experiment 1's next missing baseline)
 #       mvision      Mamba2 Vision-Only, fused networks (experiment 1's last missing baseline)
-#       seeds_bf16   shared trunk + bf16, seeds 1-2 in one program (49 M env steps, ~9 min on an H100)
-#       seeds_paper  two networks (fused), seeds 1-2 in one program (49 M env steps, ~15 min)
-#       nowalls      two networks (fused) on `thin` without its side walls (~8 min; the walls probe)
+#       seeds_bf16   shared trunk + bf16, seeds 1-2 in one program (49 M env steps; 451 s on an H200)
+#       nowalls      two networks (fused) on `thin` without its side walls (381 s on an H200; the walls probe)
+#       paper_s1     two networks (fused), seed 1 alone (~6.5 min on an H200: one call)
+#       paper_s2     the same, seed 2: with seed 0, 3 seeds of the paper setting, as seed groups
+#                    (experiments/common.seed_groups pools them)
+#       frames8      the paper setting (fused) with 8 stacked depth frames (experiment 3, seed 0)
+#       frames16     the same with 16 frames
 #  BENCH=levers replaces step 1: the fastest configuration with its time breakdown before and after
 #     the parallel dart throwing, then 4,096 envs x 4 steps, once per machine (runs/g16/levers.done);
 #     carry runs/base_src too (see below).
 #  BENCH=pair replaces step 1: the fastest configuration at 4,096 x 4 and at 2,048 x 8, headline
 #     figures only (~200 s), once per machine (runs/g16/pair.done): the 100k target on this card.
 #     Every run is exported to $OUT/NAME.tar.gz when its call ends (finished or not).
-#   run: BENCH=pair QUEUE=seeds_bf16 TOTAL=585 bash experiments/gpu/session16.sh (an H100; on an
-#        H200: SKIP_BENCH=1, the target names an H100)
+#   run: BENCH=pair QUEUE="paper_s1 paper_s2" EVAL="thin rugged sphere flat" TOTAL=585 bash
+#        experiments/gpu/session16.sh (an H100; on an H200: SKIP_BENCH=1, the target names an H100)
 #   short budget: BENCH=pair QUEUE=none TOTAL=260 (4,096 x 4 and 2,048 x 8 only; TOTAL=170: 4,096 x 4)
 #   (levers, done in session 29: BENCH=levers LEVERS_FAST=1 QUEUE=none TOTAL=330, before / after / 4,096 x 4)
+#   EVAL="thin rugged sphere flat": evaluate each finished run on these scenes too (see eval_finished)
 #   carry: [".whl"] (plus "runs/base_src" for BENCH=levers, "runs/carry" to resume an exported run)
 MODE=${BENCH:-bench}  # the step-1 benches; each runs once per machine (runs/g16/MODE.done)
 case $MODE in bench|levers|pair) ;; *) echo "error: unknown BENCH '$BENCH'; valid: levers, pair (or unset)"; exit 2 ;; esac
@@ -80,10 +85,29 @@ for line in sys.stdin:
 fi
 T="train.log_every=16 train.checkpoint_every=256 train.iterations_per_call=12"
 finished() { python3 -c "import json,sys; s=json.load(open('$1/summary.json')); sys.exit(0 if s['env_steps'] >= s['config']['ppo']['total_env_steps'] else 1)" 2>/dev/null; }
+# EVAL="thin rugged sphere flat" (opt-in; default none): each finished run is evaluated here, where
+# its checkpoint is, on each named scene not yet done while 60 s are left (30-50 s a scene on an
+# H200; 64 episodes on thin, 32 elsewhere). The JSONs come back as one file, $OUT/eval_NAME.tar.gz,
+# since a call returns at most 8 files: with BENCH, two runs per call fill them. A later call on
+# the warm machine goes on with the scenes left. GPU and CPU evaluations differ within noise only
+# (experiments/results/thin_training_24m, session 33), but compare runs within one backend.
+eval_finished() {  # NAME
+  local dir=runs/g16/$1 scene episodes
+  for scene in ${EVAL:-}; do
+    [ -f $dir/eval_${scene}_gpu.json ] && continue
+    left 60 || break
+    episodes=32; [ $scene = thin ] && episodes=64
+    timeout $((TOTAL - SECONDS - 10)) python3 -m mjx_quad.evaluate --checkpoint $dir --env $scene --episodes $episodes \
+      --json $dir/eval_${scene}_gpu.json 2>&1 | F | grep -E "Distance|rror"
+  done
+  local done_=$(cd $dir && ls eval_*_gpu.json 2>/dev/null)
+  [ -n "$done_" ] && tar -czf $OUT/eval_$1.tar.gz -C $dir $done_
+  return 0
+}
 queue() {  # NAME ARGS...
   local name=$1; shift; local dir=runs/g16/$name
   [ ! -d $dir ] && [ -d runs/carry/$name/checkpoints ] && cp -r runs/carry/$name $dir
-  finished $dir && return 0
+  finished $dir && { eval_finished $name; return 0; }
   left 200 || return 1
   local limit=$((TOTAL - SECONDS - 90))  # leave compile (~60 s) and export (~25 s)
   if [ -d $dir/checkpoints ]; then
@@ -98,12 +122,12 @@ queue() {  # NAME ARGS...
     rm $OUT/$name.tar.gz
     python3 -m mjx_quad.checkpoint export --policy-only $dir $OUT/${name}_policy.tar.gz 2>&1 | F | tail -1
   fi
-  finished $dir
+  finished $dir && { eval_finished $name; return 0; }
 }
 # QUEUE picks the runs. The default is the unfinished ones: shared, transformer and bf16 finished
-# in sessions 11 and 29, fast, tvision and mvision in session 32, and on a fresh machine with
-# nothing carried, naming them would retrain them.
-for name in ${QUEUE:-seeds_bf16 seeds_paper}; do
+# in sessions 11 and 29, fast, tvision and mvision in session 32, seeds_bf16 and nowalls in session
+# 33, and on a fresh machine with nothing carried, naming them would retrain them.
+for name in ${QUEUE:-paper_s1 paper_s2 frames8 frames16}; do
   case $name in
     shared) queue shared --model ssd_mamba2 model.shared_trunk=True || break ;;
     transformer) queue transformer --model transformer model.fused_actor_critic=True || break ;;
@@ -112,16 +136,24 @@ for name in ${QUEUE:-seeds_bf16 seeds_paper}; do
     tvision) queue tvision --model transformer_vision model.fused_actor_critic=True || break ;;
     mvision) queue mvision --model mamba2_vision model.fused_actor_critic=True || break ;;
     # Seeds 1-2 beside the seed-0 runs already done (3 per setting), for the shared trunk vs two
-    # networks question. Two, not more: a run must finish within one session, since a several-seed
-    # export with its learner is too big to carry to a fresh machine.
+    # networks question. A run must finish within one session, since an export with its learner
+    # is too big to carry to a fresh machine (done: seeds_bf16, session 33). The paper setting's
+    # seeds run one per program: config.validate refuses vmapped seeds of the fused pair (they
+    # crash XLA:CPU), one seed fused is the faster loop, and each fits one call.
+    # tests/test_gpu_queue.py resolves every entry's arguments, so none can spend a call on a refusal.
     seeds_bf16) queue seeds_bf16 --model ssd_mamba2 $BEST --seed 1 --num-seeds 2 || break ;;
-    seeds_paper) queue seeds_paper --model ssd_mamba2 model.fused_actor_critic=True --seed 1 --num-seeds 2 || break ;;
+    paper_s1) queue paper_s1 --model ssd_mamba2 model.fused_actor_critic=True --seed 1 || break ;;
+    paper_s2) queue paper_s2 --model ssd_mamba2 model.fused_actor_critic=True --seed 2 || break ;;
+    # Experiment 3's longer stacks, one seed each beside the 4-frame seed 0 (evaluate on thin,
+    # rugged and sphere: EVAL="thin rugged sphere").
+    frames8) queue frames8 --model ssd_mamba2 model.fused_actor_critic=True --frames 8 || break ;;
+    frames16) queue frames16 --model ssd_mamba2 model.fused_actor_critic=True --frames 16 || break ;;
     # `thin` without its side walls: on `flat` the thin-trained SSD-Mamba2 policies stop or walk
     # backwards, and put the walls back and they walk forward (session 32). Does a policy trained
     # without them walk forward by itself, and still as far on `thin`?
     nowalls) queue nowalls --model ssd_mamba2 model.fused_actor_critic=True env.scene.wall_y=0.0 || break ;;
     none) ;;
-    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer, bf16, fast, tvision, mvision, seeds_bf16, seeds_paper, nowalls, none"; break ;;
+    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer, bf16, fast, tvision, mvision, seeds_bf16, nowalls, paper_s1, paper_s2, frames8, frames16, none"; break ;;
   esac
 done
 ls -la $OUT; echo "elapsed ${SECONDS}s"
