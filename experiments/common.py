@@ -142,8 +142,6 @@ def seed_groups(setting: Path, runs: Path | None = None) -> list[Path]:
     its seeds in one program), else the runs inside it (seed groups). Fails at once, naming them,
     when a group is unfinished, when two differ in more than GROUP_FREE_FIELDS, or share a seed.
     `runs` (the --runs folder, for the messages) defaults to setting's parent."""
-    from mjx_quad.config import to_dict
-
     runs = runs or setting.parent
     if is_run(setting):
         finished_run_config(runs, setting)
@@ -153,21 +151,29 @@ def seed_groups(setting: Path, runs: Path | None = None) -> list[Path]:
         fail(f"{setting}: neither a run nor a folder of runs (seed groups); train it first")
     configs = {g: finished_run_config(runs, g) for g in groups}
     groups.sort(key=lambda g: configs[g].train.seed)
-    flat = {g: _flatten(to_dict(configs[g])) for g in groups}
-    first = groups[0]
-    for g in groups[1:]:
-        differ = [k for k in sorted(flat[first].keys() | flat[g].keys())
-                  if flat[first].get(k) != flat[g].get(k) and not k.startswith(GROUP_FREE_FIELDS)]  # fmt: skip
-        if differ:
-            k = differ[0]
-            fail(f"{setting}: seed groups {first.name} and {g.name} are different settings "
-                 f"({k}={flat[first].get(k)!r} vs {flat[g].get(k)!r}); a folder of seed groups holds one setting")  # fmt: skip
+    check_one_setting({g.name: configs[g] for g in groups}, f"{setting}: seed groups")
     for a, b in zip(groups, groups[1:]):
         ta, tb = configs[a].train, configs[b].train
         if ta.seed + ta.num_seeds > tb.seed:
             fail(f"{setting}: seed groups {a.name} (seeds {ta.seed}-{ta.seed + ta.num_seeds - 1}) and {b.name} "
                  f"(seeds {tb.seed}-{tb.seed + tb.num_seeds - 1}) share a seed")  # fmt: skip
     return groups
+
+
+def check_one_setting(configs: dict, where: str) -> None:
+    """Fails, naming the first differing field, unless the RunConfigs (by run name) are one setting:
+    equal but for GROUP_FREE_FIELDS. Seeds of different settings must not pool."""
+    from mjx_quad.config import to_dict
+
+    flat = {name: _flatten(to_dict(c)) for name, c in configs.items()}
+    first, *rest = flat
+    for name in rest:
+        differ = [k for k in sorted(flat[first].keys() | flat[name].keys())
+                  if flat[first].get(k) != flat[name].get(k) and not k.startswith(GROUP_FREE_FIELDS)]  # fmt: skip
+        if differ:
+            k = differ[0]
+            fail(f"{where} {first} and {name} are different settings ({k}={flat[first].get(k)!r} vs "
+                 f"{flat[name].get(k)!r}); only seeds of one setting pool")  # fmt: skip
 
 
 def _flatten(d: dict, prefix: str = "") -> dict:

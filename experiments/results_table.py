@@ -1,0 +1,124 @@
+"""A table of the evaluations saved beside a folder of runs (`evaluate --json` files), with seeds of
+one setting pooled: the README tables of experiments/results/*, made instead of copied by hand.
+
+    python experiments/results_table.py experiments/results/thin_training_24m --eval thin_cpu,thin
+    python experiments/results_table.py experiments/results/thin_training_24m --eval thin_cpu \\
+        --pool ssd_mamba2_shared_bf16_3_seeds=ssd_mamba2_shared_bf16,ssd_mamba2_shared_bf16_seeds1-2
+
+Each run folder in RUNS (config.json and summary.json in it) gives a row from its
+`eval_<NAME>.json`, the first of the --eval names it has (the file column says which). --pool
+LABEL=RUN,RUN,... adds a row over the seeds of those runs, the spread over their seed means, as
+one program of all of them would report; they must be one setting (experiments/common.seed_groups
+checks the same fields) and evaluated alike (scene, episodes, overrides). Rows of runs without
+any of the files are left out and listed. The table goes to RUNS/<first --eval name>.{md,csv}
+(--out DIR and --name NAME to change it).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from common import RESULTS, check_one_setting, fail, finished_run_config, is_run, output_dir, parser, write_table
+
+METRICS = ("return", "collision_times", "distance", "spheres", "fall_rate", "episode_length")
+HEADER = ["run", "seeds x episodes", "Return", "Collision Times", "Distance Moved (m)", "spheres", "fall rate",
+          "episode length", "file"]  # fmt: skip
+# What must match for evaluations to pool, besides the runs' settings. Files from before a field
+# existed read as its value then (scene overrides came in session 32).
+SAME_EVALUATION = ("env", "episodes", "steps", "deterministic", "randomize", "scene_overrides")
+BEFORE_FIELD = {"scene_overrides": []}
+
+
+def pool_spec(text: str) -> tuple[str, list[str]]:
+    """argparse type: LABEL=RUN,RUN,..."""
+    import argparse
+
+    label, sep, runs = text.partition("=")
+    names = [r for r in runs.split(",") if r]
+    if not sep or not label or len(names) < 2:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected LABEL=RUN,RUN,... (two runs or more)")
+    return label, names
+
+
+def load_evaluation(run: Path, names: list[str]) -> tuple[str, dict] | None:
+    """(file name, evaluation) of the first eval_<name>.json in `run`, or None."""
+    for name in names:
+        path = run / f"eval_{name}.json"
+        if path.is_file():
+            try:
+                result = json.loads(path.read_text())
+                return path.name, result
+            except json.JSONDecodeError as e:
+                fail(f"{path}: not an evaluation JSON ({e})")
+    return None
+
+
+def row(label: str, per_seed: list[dict], episodes: int, file: str) -> list:
+    from mjx_quad.evaluate import summary_over_seeds
+
+    s = summary_over_seeds(per_seed)
+
+    def cell(key: str, digits: int = 2) -> str:
+        m = s[key]
+        if m["mean"] is None:
+            return "--"
+        return f"{m['mean']:.{digits}f}" if key in ("spheres", "fall_rate", "episode_length") else \
+            f"{m['mean']:.{digits}f} +/- {m['std']:.{digits}f}"  # fmt: skip
+
+    collisions = cell("collision_times")
+    if len(per_seed) == 1 and s["collision_times"]["mean"] is not None and s["collision_times"]["n"] < episodes:
+        collisions += f" ({s['collision_times']['n']} of {episodes})"  # the paper counts colliding episodes only
+    return [label, f"{len(per_seed)} x {episodes}", cell("return"), collisions, cell("distance"), cell("spheres"),
+            cell("fall_rate"), cell("episode_length", 0), file]  # fmt: skip
+
+
+def main(argv=None) -> Path:
+    p = parser(__doc__)
+    p.add_argument("runs", help="folder of run folders (config.json, summary.json, eval_*.json)")
+    p.add_argument("--eval", required=True, help="comma-separated eval_<NAME>.json names, first found per run wins")
+    p.add_argument("--pool", type=pool_spec, action="append", default=[], help="LABEL=RUN,RUN,...: one row over their seeds")
+    p.add_argument("--name", default=None, help="table file name (default: the first --eval name)")
+    args = p.parse_args(argv)
+    runs = Path(args.runs)
+    if not runs.is_dir():
+        fail(f"{runs} is not a folder of runs")
+    names = [n for n in args.eval.split(",") if n]
+    if not names:
+        fail(f"--eval {args.eval!r} names no evaluation")
+    out = output_dir(args.out, RESULTS / "tables") if args.out else runs
+    found = {d.name: d for d in sorted(runs.iterdir()) if d.is_dir() and is_run(d)}
+    for _, members in args.pool:  # every name checked before anything is read or written
+        for m in members:
+            if m not in found:
+                fail(f"--pool: no run {m!r} in {runs}; runs there: {', '.join(found)}")
+
+    evaluations = {name: load_evaluation(run, names) for name, run in found.items()}
+    rows, missing = [], [name for name, e in evaluations.items() if e is None]
+    for name, e in evaluations.items():
+        if e is not None:
+            rows.append(row(name, e[1]["per_seed"], e[1]["episodes"], e[0]))
+    for label, members in args.pool:
+        check_one_setting({m: finished_run_config(runs, found[m]) for m in members}, f"--pool {label}")
+        got = {m: evaluations[m] for m in members}
+        for m, e in got.items():
+            if e is None:
+                fail(f"--pool {label}: {m} has none of eval_{{{','.join(names)}}}.json")
+        first, *rest = members
+        for m in rest:
+            for k in SAME_EVALUATION:
+                a, b = (got[x][1].get(k, BEFORE_FIELD.get(k)) for x in (first, m))
+                if a != b:
+                    fail(f"--pool {label}: {first} and {m} were evaluated differently ({k}={a!r} vs {b!r})")
+        per_seed = [s for m in members for s in got[m][1]["per_seed"]]
+        rows.append(row(f"**{label}**", per_seed, got[first][1]["episodes"], " + ".join(got[m][0] for m in members)))
+    if not rows:
+        fail(f"{runs}: no run has any of eval_{{{','.join(names)}}}.json")
+    write_table(out, args.name or names[0], HEADER, rows)
+    if missing:
+        print(f"(no eval_{{{','.join(names)}}}.json in: {', '.join(missing)})")
+    return out
+
+
+if __name__ == "__main__":
+    main()

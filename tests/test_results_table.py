@@ -1,0 +1,105 @@
+"""experiments/results_table.py builds the README tables from saved `evaluate --json` files: rows
+checked against hand-computed figures, seeds of one setting pooled as one program would report them,
+and pools of different settings or differently evaluated runs refused in one line."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "experiments"))
+
+import results_table  # noqa: E402
+
+from mjx_quad.checkpoint import write_config  # noqa: E402
+from mjx_quad.config import RunConfig, apply_overrides  # noqa: E402
+
+
+def _m(mean, std=1.0, n=8):
+    return {"mean": mean, "std": std, "n": n}
+
+
+def make_run(root: Path, name: str, distances: list[float], overrides=(), evaluation=None, collided=8) -> Path:
+    run = root / name
+    write_config(run, apply_overrides(RunConfig(), [f"train.num_seeds={len(distances)}", *overrides]))
+    (run / "summary.json").write_text("{}")
+    per_seed = [{"return": _m(10 * d), "collision_times": _m(5.0, 2.0, collided), "distance": _m(d, 0.5),
+                 "spheres": _m(1.0), "fall_rate": _m(0.25, 0.0, 1), "episode_length": _m(400.0)} for d in distances]  # fmt: skip
+    result = {"env": "thin", "episodes": 8, "steps": 999, "deterministic": True, "randomize": False,
+              "per_seed": per_seed, **(evaluation or {})}  # fmt: skip
+    (run / "eval_thin_cpu.json").write_text(json.dumps(result))
+    return run
+
+
+def table_rows(out: Path, name: str = "thin_cpu") -> dict[str, list[str]]:
+    lines = (out / f"{name}.md").read_text().splitlines()[2:]
+    cells = [[c.strip() for c in line.split("|")[1:-1]] for line in lines]
+    return {c[0]: c[1:] for c in cells}
+
+
+def test_one_row_per_run_and_a_pooled_row_over_their_seeds(tmp_path):
+    make_run(tmp_path, "a", [4.0], collided=5)  # one seed: 5 of its 8 episodes collided
+    make_run(tmp_path, "b", [8.0, 12.0])
+    (tmp_path / "not_a_run").mkdir()
+    out = results_table.main([str(tmp_path), "--eval", "thin_cpu", "--pool", "ab=a,b", "--out", str(tmp_path / "t")])
+    rows = table_rows(out)
+    assert list(rows) == ["a", "b", "**ab**"]
+    assert rows["a"][:4] == ["1 x 8", "40.00 +/- 1.00", "5.00 +/- 2.00 (5 of 8)", "4.00 +/- 0.50"]
+    # Over seeds the spread is that of the seed means: b's 8 and 12 m, then a's, b's three.
+    assert rows["b"][3] == "10.00 +/- 2.00"
+    assert rows["**ab**"][0] == "3 x 8"
+    assert rows["**ab**"][3] == f"8.00 +/- {np.std([4.0, 8.0, 12.0]):.2f}"
+    assert rows["**ab**"][-1] == "eval_thin_cpu.json + eval_thin_cpu.json"
+
+
+def test_the_first_named_file_a_run_has_is_used(tmp_path):
+    make_run(tmp_path, "a", [4.0])
+    (tmp_path / "a" / "eval_thin_cpu.json").rename(tmp_path / "a" / "eval_thin.json")
+    out = results_table.main([str(tmp_path), "--eval", "thin_cpu,thin", "--out", str(tmp_path / "t")])
+    assert table_rows(out)["a"][-1] == "eval_thin.json"
+
+
+@pytest.mark.parametrize("second, evaluation, named", [
+    (["model.compute_dtype=bfloat16"], None, "model.compute_dtype='float32' vs 'bfloat16'"),
+    ([], {"episodes": 16}, "evaluated differently (episodes=8 vs 16)"),
+    ([], {"scene_overrides": ["env.scene.wall_y=0.0"]}, "scene_overrides=[] vs ['env.scene.wall_y=0.0']"),
+])  # fmt: skip
+def test_a_pool_of_different_settings_or_evaluations_is_refused(tmp_path, capsys, second, evaluation, named):
+    make_run(tmp_path, "a", [4.0])  # written before scene overrides existed: no such key, read as []
+    make_run(tmp_path, "b", [8.0], overrides=second, evaluation=evaluation)
+    with pytest.raises(SystemExit) as e:
+        results_table.main([str(tmp_path), "--eval", "thin_cpu", "--pool", "ab=a,b", "--out", str(tmp_path / "t")])
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == 2 and len(err.splitlines()) == 1 and named in err, err
+    assert not (tmp_path / "t").exists()
+
+
+@pytest.mark.parametrize("argv, named", [
+    (["--pool", "ab=a,zz"], "no run 'zz'"),
+    (["--pool", "ab=a"], "two runs or more"),
+    (["--eval", "rugged_cpu"], "no run has any of eval_{rugged_cpu}.json"),
+])  # fmt: skip
+def test_bad_input_is_refused_before_anything_is_written(tmp_path, capsys, argv, named):
+    make_run(tmp_path, "a", [4.0])
+    args = [str(tmp_path), "--out", str(tmp_path / "t"), *argv]
+    if "--eval" not in argv:
+        args += ["--eval", "thin_cpu"]
+    with pytest.raises(SystemExit):
+        results_table.main(args)
+    assert named in capsys.readouterr().err
+    assert not (tmp_path / "t").exists()
+
+
+def test_the_committed_three_seed_row():
+    # The README's shared trunk + bf16 row over seeds 0-2, from the committed CPU evaluations.
+    runs = ROOT / "experiments/results/thin_training_24m"
+    per_seed = [s for r in ("ssd_mamba2_shared_bf16", "ssd_mamba2_shared_bf16_seeds1-2")
+                for s in json.loads((runs / r / "eval_thin_cpu.json").read_text())["per_seed"]]  # fmt: skip
+    distances = [s["distance"]["mean"] for s in per_seed]
+    row = results_table.row("x", per_seed, 64, "f")
+    assert row[4] == f"{np.mean(distances):.2f} +/- {np.std(distances):.2f}" == "10.97 +/- 2.79"
