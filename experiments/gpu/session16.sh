@@ -89,8 +89,9 @@ finished() { python3 -c "import json,sys; s=json.load(open('$1/summary.json')); 
 # its checkpoint is, on each named scene not yet done while 60 s are left (30-50 s a scene on an
 # H200; 64 episodes on thin, 32 elsewhere). The JSONs come back as one file, $OUT/eval_NAME.tar.gz,
 # since a call returns at most 8 files: with BENCH, two runs per call fill them. A later call on
-# the warm machine goes on with the scenes left. GPU and CPU evaluations differ within noise only
-# (experiments/results/thin_training_24m, session 33), but compare runs within one backend.
+# the warm machine goes on with the scenes left. GPU and CPU evaluations of one policy agree on
+# flat but differed by up to ~2.5 standard errors on thin (experiments/results/thin_training_24m,
+# session 33): compare runs within one backend.
 eval_finished() {  # NAME
   local dir=runs/g16/$1 scene episodes
   for scene in ${EVAL:-}; do
