@@ -160,6 +160,15 @@ def seed_groups(setting: Path, runs: Path | None = None) -> list[Path]:
     return groups
 
 
+def pool_spec(text: str) -> tuple[str, list[str]]:
+    """argparse type of --pool: LABEL=RUN,RUN,... (runs of one setting, pooled as seeds of one)."""
+    label, sep, runs = text.partition("=")
+    names = [r for r in runs.split(",") if r]
+    if not sep or not label or len(names) < 2:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected LABEL=RUN,RUN,... (two runs or more)")
+    return label, names
+
+
 def check_one_setting(configs: dict, where: str) -> None:
     """Fails, naming the first differing field, unless the RunConfigs (by run name) are one setting:
     equal but for GROUP_FREE_FIELDS. Seeds of different settings must not pool."""
@@ -301,7 +310,7 @@ def learning_curves(run_dir: Path, key: str = "episode/return", smooth: int = 1)
     trailing window weighted by episode count), since one iteration ends only a few episodes."""
     log = metrics_log(run_dir)
     if log is None and holds_runs(run_dir):
-        return _pooled_curves([learning_curves(g, key, smooth) for g in seed_groups(run_dir)], run_dir)
+        return pooled_curves([learning_curves(g, key, smooth) for g in seed_groups(run_dir)], run_dir)
     if log is None:
         fail(f"{run_dir}: no metrics.jsonl or metrics.jsonl.gz in it")
     text = gzip.decompress(log.read_bytes()).decode() if log.suffix == ".gz" else log.read_text()
@@ -319,7 +328,7 @@ def learning_curves(run_dir: Path, key: str = "episode/return", smooth: int = 1)
     return steps, np.where(episodes > 0, values, np.nan)
 
 
-def _pooled_curves(curves: list[tuple[np.ndarray, np.ndarray]], setting: Path) -> tuple[np.ndarray, np.ndarray]:
+def pooled_curves(curves: list[tuple[np.ndarray, np.ndarray]], setting: Path) -> tuple[np.ndarray, np.ndarray]:
     """Seed groups' curves side by side, (steps,) and (steps, all seeds), on the env steps that every
     group logged (groups may log at different intervals; their settings are the same)."""
     common = curves[0][0]

@@ -19,7 +19,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from common import RESULTS, check_one_setting, fail, finished_run_config, is_run, output_dir, parser, write_table
+from common import RESULTS, check_one_setting, fail, finished_run_config, is_run, output_dir, parser, pool_spec, write_table
 
 METRICS = ("return", "collision_times", "distance", "spheres", "fall_rate", "episode_length")
 HEADER = ["run", "seeds x episodes", "Return", "Collision Times", "Distance Moved (m)", "spheres", "fall rate",
@@ -28,17 +28,6 @@ HEADER = ["run", "seeds x episodes", "Return", "Collision Times", "Distance Move
 # existed read as its value then (scene overrides came in session 32).
 SAME_EVALUATION = ("env", "episodes", "steps", "deterministic", "randomize", "scene_overrides")
 BEFORE_FIELD = {"scene_overrides": []}
-
-
-def pool_spec(text: str) -> tuple[str, list[str]]:
-    """argparse type: LABEL=RUN,RUN,..."""
-    import argparse
-
-    label, sep, runs = text.partition("=")
-    names = [r for r in runs.split(",") if r]
-    if not sep or not label or len(names) < 2:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected LABEL=RUN,RUN,... (two runs or more)")
-    return label, names
 
 
 def load_evaluation(run: Path, names: list[str]) -> tuple[str, dict] | None:
@@ -54,9 +43,13 @@ def load_evaluation(run: Path, names: list[str]) -> tuple[str, dict] | None:
     return None
 
 
-def row(label: str, per_seed: list[dict], episodes: int, file: str) -> list:
-    from mjx_quad.evaluate import summary_over_seeds
+def summary_over_seeds(per_seed: list[dict]) -> dict:
+    from mjx_quad.evaluate import summary_over_seeds as over_seeds  # lazily, as every experiment imports mjx_quad
 
+    return over_seeds(per_seed)
+
+
+def row(label: str, per_seed: list[dict], episodes: int, file: str) -> list:
     s = summary_over_seeds(per_seed)
 
     def cell(key: str, digits: int = 2) -> str:
@@ -73,12 +66,37 @@ def row(label: str, per_seed: list[dict], episodes: int, file: str) -> list:
             cell("fall_rate"), cell("episode_length", 0), file]  # fmt: skip
 
 
+def plot_distances(distances: list[tuple[str, dict, int]], path: Path, title: str) -> None:
+    """Horizontal bars of distance moved per row, in table order, +/- the row's std; rows over
+    several seeds are dark, with their spread over the seed means."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 0.45 * len(distances) + 1.4))
+    y = list(range(len(distances)))[::-1]  # first row on top, as in the table
+    for yi, (_, d, seeds) in zip(y, distances):
+        several = seeds > 1
+        ax.barh(yi, d["mean"], xerr=d["std"], color="tab:blue" if several else "tab:gray", alpha=0.9 if several else 0.6,
+                capsize=3)  # fmt: skip
+    ax.set_yticks(y, [f"{label} ({seeds} seeds)" if seeds > 1 else label for label, _, seeds in distances])
+    ax.axvline(0.0, color="black", linewidth=0.8)
+    ax.set_xlabel("distance moved (m)\n+/- std over episodes (grey), over seed means (blue)")
+    ax.set_title(title)
+    ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv=None) -> Path:
     p = parser(__doc__)
     p.add_argument("runs", help="folder of run folders (config.json, summary.json, eval_*.json)")
     p.add_argument("--eval", required=True, help="comma-separated eval_<NAME>.json names, first found per run wins")
     p.add_argument("--pool", type=pool_spec, action="append", default=[], help="LABEL=RUN,RUN,...: one row over their seeds")
     p.add_argument("--name", default=None, help="table file name (default: the first --eval name)")
+    p.add_argument("--plot", action="store_true", help="also <name>.png: each row's distance as a bar, +/- its std")
     args = p.parse_args(argv)
     runs = Path(args.runs)
     if not runs.is_dir():
@@ -95,9 +113,11 @@ def main(argv=None) -> Path:
 
     evaluations = {name: load_evaluation(run, names) for name, run in found.items()}
     rows, missing = [], [name for name, e in evaluations.items() if e is None]
+    distances = []  # (label, distance {"mean", "std"}, seeds) per row, for --plot
     for name, e in evaluations.items():
         if e is not None:
             rows.append(row(name, e[1]["per_seed"], e[1]["episodes"], e[0]))
+            distances.append((name, summary_over_seeds(e[1]["per_seed"])["distance"], len(e[1]["per_seed"])))
     for label, members in args.pool:
         check_one_setting({m: finished_run_config(runs, found[m]) for m in members}, f"--pool {label}")
         got = {m: evaluations[m] for m in members}
@@ -112,9 +132,12 @@ def main(argv=None) -> Path:
                     fail(f"--pool {label}: {first} and {m} were evaluated differently ({k}={a!r} vs {b!r})")
         per_seed = [s for m in members for s in got[m][1]["per_seed"]]
         rows.append(row(f"**{label}**", per_seed, got[first][1]["episodes"], " + ".join(got[m][0] for m in members)))
+        distances.append((label, summary_over_seeds(per_seed)["distance"], len(per_seed)))
     if not rows:
         fail(f"{runs}: no run has any of eval_{{{','.join(names)}}}.json")
     write_table(out, args.name or names[0], HEADER, rows)
+    if args.plot:
+        plot_distances(distances, out / f"{args.name or names[0]}.png", f"{runs.name}: eval_{{{','.join(names)}}}")
     if missing:
         print(f"(no eval_{{{','.join(names)}}}.json in: {', '.join(missing)})")
     return out

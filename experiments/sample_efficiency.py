@@ -5,7 +5,8 @@ final return.
     python experiments/sample_efficiency.py [--runs experiments/results/baselines/runs]
 
 A folder of seed groups in --runs (<name>/seeds_0-1, <name>/seeds_2-3, ...) is one curve over all
-their seeds.
+their seeds; so is `--pool LABEL=RUN,RUN,...`, runs of one setting side by side in --runs (checked),
+drawn in place of their own curves.
 """
 
 from __future__ import annotations
@@ -14,7 +15,22 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from common import RESULTS, fail, holds_runs, learning_curves, metrics_log, output_dir, parser, plot_curves, positive_int, write_table
+from common import (
+    RESULTS,
+    check_one_setting,
+    fail,
+    finished_run_config,
+    holds_runs,
+    learning_curves,
+    metrics_log,
+    output_dir,
+    parser,
+    plot_curves,
+    pool_spec,
+    pooled_curves,
+    positive_int,
+    write_table,
+)
 
 
 def fraction(text: str) -> float:
@@ -33,16 +49,31 @@ def main(argv=None) -> Path:
     p.add_argument("--runs", default=None)
     p.add_argument("--fraction", type=fraction, default=0.5, help="threshold: this fraction of the best final return")
     p.add_argument("--smooth", type=positive_int, default=10, help="iterations per trailing window (1: raw)")
+    p.add_argument("--pool", type=pool_spec, action="append", default=[],
+                   help="LABEL=RUN,RUN,...: one curve over those runs' seeds, in place of theirs (runs of one setting)")  # fmt: skip
     args = p.parse_args(argv)
     runs = Path(args.runs or RESULTS / "baselines" / "runs")
     out = output_dir(args.out, RESULTS / "sample_efficiency")
     names = sorted(d.name for d in runs.iterdir() if metrics_log(d) or holds_runs(d)) if runs.is_dir() else []
     if not names:
         fail(f"--runs {runs}: no runs in it (expected {runs}/<name>/metrics.jsonl or metrics.jsonl.gz); run experiments/baselines.py first")
+    series = {n: [n] for n in names}  # curve label -> the runs whose seeds it pools
+    for label, members in args.pool:
+        for m in members:
+            if m not in series:
+                fail(f"--pool {label}: no run {m!r} left to pool in {runs}; runs: {', '.join(names)}")
+        check_one_setting({m: finished_run_config(runs, runs / m) for m in members}, f"--pool {label}")
+        for m in members:
+            del series[m]
+        series[label] = members
     out.mkdir(parents=True, exist_ok=True)  # only now: refused input leaves no empty --out behind
-    ret = {n: learning_curves(runs / n, "episode/return", args.smooth) for n in names}
-    dist = {n: learning_curves(runs / n, "episode/distance", args.smooth) for n in names}
-    coll = {n: learning_curves(runs / n, "episode/collisions", args.smooth) for n in names}
+
+    def curves(key: str) -> dict:
+        return {label: pooled_curves([learning_curves(runs / m, key, args.smooth) for m in members], runs / label)
+                if len(members) > 1 else learning_curves(runs / members[0], key, args.smooth)
+                for label, members in sorted(series.items())}  # fmt: skip
+
+    ret, dist, coll = curves("episode/return"), curves("episode/distance"), curves("episode/collisions")
     plot_curves(ret, out / "return_vs_steps.png", "episode return", "sample efficiency: return (mean +/- std over seeds)")
     plot_curves(dist, out / "distance_vs_steps.png", "distance moved (m)", "sample efficiency: distance")
     plot_curves(coll, out / "collisions_vs_steps.png", "collisions per episode", "collisions (steps in contact with obstacles)")

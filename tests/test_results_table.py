@@ -55,6 +55,9 @@ def test_one_row_per_run_and_a_pooled_row_over_their_seeds(tmp_path):
     assert rows["**ab**"][0] == "3 x 8"
     assert rows["**ab**"][3] == f"8.00 +/- {np.std([4.0, 8.0, 12.0]):.2f}"
     assert rows["**ab**"][-1] == "eval_thin_cpu.json + eval_thin_cpu.json"
+    assert not (out / "thin_cpu.png").exists()  # only with --plot
+    results_table.main([str(tmp_path), "--eval", "thin_cpu", "--pool", "ab=a,b", "--out", str(out), "--plot"])
+    assert (out / "thin_cpu.png").stat().st_size > 5000
 
 
 def test_the_first_named_file_a_run_has_is_used(tmp_path):

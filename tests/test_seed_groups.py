@@ -35,8 +35,8 @@ def make_group(folder: Path, first_seed: int, distances: list[float], steps=(100
     config = apply_overrides(RunConfig(), [f"train.seed={first_seed}", f"train.num_seeds={n}", *overrides])
     write_config(folder, config)
     (folder / "summary.json").write_text(json.dumps({"env_steps": steps[-1]}))
-    rows = [{"env_steps": s, "episodes": [1] * n, "episode/return": [10.0 * (first_seed + k) + i for k in range(n)]}
-            for i, s in enumerate(steps)]  # fmt: skip
+    rows = [{"env_steps": s, "episodes": [1] * n, "episode/return": [10.0 * (first_seed + k) + i for k in range(n)],
+             "episode/distance": [float(i)] * n, "episode/collisions": [0.0] * n} for i, s in enumerate(steps)]  # fmt: skip
     text = "".join(json.dumps(r) + "\n" for r in rows)
     if gz:
         (folder / "metrics.jsonl.gz").write_bytes(gzip.compress(text.encode()))
@@ -135,3 +135,23 @@ def test_config_fields_named_free_exist():
     # A renamed field would make GROUP_FREE_FIELDS silently stop excusing it.
     fields = {f.name for f in dataclasses.fields(RunConfig().model)}
     assert "fused_actor_critic" in fields and dataclasses.is_dataclass(RunConfig().train)
+
+
+def test_sample_efficiency_pools_runs_side_by_side_into_one_curve(tmp_path, capsys):
+    import sample_efficiency
+
+    runs = tmp_path / "runs"
+    make_group(runs / "bf16", 0, [4.0])
+    make_group(runs / "bf16_seeds1-2", 1, [8.0, 12.0])
+    make_group(runs / "other", 0, [1.0], overrides=["model.compute_dtype=bfloat16"])
+    out = sample_efficiency.main(["--runs", str(runs), "--out", str(tmp_path / "se"), "--smooth", "1",
+                                  "--pool", "bf16_3=bf16,bf16_seeds1-2"])  # fmt: skip
+    rows = (out / "steps_to_threshold.md").read_text().splitlines()[2:]
+    assert [r.split("|")[1].strip() for r in rows] == ["bf16_3", "other"]
+    # Final return: the mean over the last tenth of rows (the last one here) of all three seeds:
+    # seed 0 ends at 2, seeds 1-2 at 10 + 2 and 20 + 2.
+    assert rows[0].split("|")[2].strip() == f"{(2 + 12 + 22) / 3:.2f}"
+    with pytest.raises(SystemExit):
+        sample_efficiency.main(["--runs", str(runs), "--out", str(tmp_path / "bad"), "--pool", "x=bf16,other"])
+    assert "are different settings (model.compute_dtype='float32' vs 'bfloat16')" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()

@@ -19,6 +19,8 @@
 #                    (experiments/common.seed_groups pools them)
 #       frames8      the paper setting (fused) with 8 stacked depth frames (experiment 3, seed 0)
 #       frames16     the same with 16 frames
+#       emptystart   the paper setting (fused) with the curriculum starting from empty layouts
+#                    (env.curriculum.start_density=0; the walls probe's second remedy)
 #  BENCH=levers replaces step 1: the fastest configuration with its time breakdown before and after
 #     the parallel dart throwing, then 4,096 envs x 4 steps, once per machine (runs/g16/levers.done);
 #     carry runs/base_src too (see below).
@@ -153,8 +155,11 @@ for name in ${QUEUE:-paper_s1 paper_s2 frames8 frames16}; do
     # backwards, and put the walls back and they walk forward (session 32). Does a policy trained
     # without them walk forward by itself, and still as far on `thin`?
     nowalls) queue nowalls --model ssd_mamba2 model.fused_actor_critic=True env.scene.wall_y=0.0 || break ;;
+    # The second remedy (session 33: trained without walls, it walks forward on flat but only 8.4 m
+    # on thin): keep the walls, start the curriculum with no pillars (the default starts at 0.2).
+    emptystart) queue emptystart --model ssd_mamba2 model.fused_actor_critic=True env.curriculum.start_density=0.0 || break ;;
     none) ;;
-    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer, bf16, fast, tvision, mvision, seeds_bf16, nowalls, paper_s1, paper_s2, frames8, frames16, none"; break ;;
+    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer, bf16, fast, tvision, mvision, seeds_bf16, nowalls, paper_s1, paper_s2, frames8, frames16, emptystart, none"; break ;;
   esac
 done
 ls -la $OUT; echo "elapsed ${SECONDS}s"
