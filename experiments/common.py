@@ -109,8 +109,7 @@ def backbone_runs(runs: Path, scene: str = "thin") -> list[str]:
     for run in found:
         if run.name not in BACKBONES:
             fail(f"--runs {runs}: run folder {run} is not named after a backbone; {expected}")
-        group = seed_groups(run, runs)[0]  # all the groups of one setting share backbone and scene
-        cfg = finished_run_config(runs, group)
+        group, cfg = next(iter(seed_group_configs(run, runs).items()))  # one setting: one backbone and scene
         if (cfg.model.backbone, cfg.env.scene_name) != (run.name, scene):
             fail(f"--runs {runs}: {group} is a {cfg.model.backbone!r} run trained on {cfg.env.scene_name!r}; "
                  f"need {run.name!r} trained on {scene!r}")  # fmt: skip
@@ -137,15 +136,15 @@ def holds_runs(path: Path) -> bool:
 GROUP_FREE_FIELDS = ("train.", "model.fused_actor_critic")
 
 
-def seed_groups(setting: Path, runs: Path | None = None) -> list[Path]:
-    """The finished runs holding one setting's seeds, by first seed: [setting] when it is a run (all
-    its seeds in one program), else the runs inside it (seed groups). Fails at once, naming them,
-    when a group is unfinished, when two differ in more than GROUP_FREE_FIELDS, or share a seed.
-    `runs` (the --runs folder, for the messages) defaults to setting's parent."""
+def seed_group_configs(setting: Path, runs: Path | None = None) -> dict:
+    """{run: its RunConfig} of the finished runs holding one setting's seeds, by first seed: the
+    setting itself when it is a run (all its seeds in one program), else the runs inside it (seed
+    groups). Fails at once, naming them, when a group is unfinished, when two differ in more than
+    GROUP_FREE_FIELDS, or share a seed. `runs` (the --runs folder, for the messages) defaults to
+    setting's parent."""
     runs = runs or setting.parent
     if is_run(setting):
-        finished_run_config(runs, setting)
-        return [setting]
+        return {setting: finished_run_config(runs, setting)}
     groups = sorted(d for d in setting.iterdir() if d.is_dir() and is_run(d)) if setting.is_dir() else []
     if not groups:
         fail(f"{setting}: neither a run nor a folder of runs (seed groups); train it first")
@@ -157,7 +156,22 @@ def seed_groups(setting: Path, runs: Path | None = None) -> list[Path]:
         if ta.seed + ta.num_seeds > tb.seed:
             fail(f"{setting}: seed groups {a.name} (seeds {ta.seed}-{ta.seed + ta.num_seeds - 1}) and {b.name} "
                  f"(seeds {tb.seed}-{tb.seed + tb.num_seeds - 1}) share a seed")  # fmt: skip
-    return groups
+    return {g: configs[g] for g in groups}
+
+
+def seed_groups(setting: Path, runs: Path | None = None) -> list[Path]:
+    """The runs of seed_group_configs, by first seed."""
+    return list(seed_group_configs(setting, runs))
+
+
+def check_pools(pools: list[tuple[str, list[str]]], runs: Path, available) -> None:
+    """--pool LABEL=RUN,RUN,... checked before anything is read: every RUN is one of `available`
+    (run folders in `runs`), and each pool's runs are one setting."""
+    for label, members in pools:
+        for m in members:
+            if m not in available:
+                fail(f"--pool {label}: no run {m!r} in {runs}; runs there: {', '.join(available)}")
+        check_one_setting({m: finished_run_config(runs, runs / m) for m in members}, f"--pool {label}")
 
 
 def pool_spec(text: str) -> tuple[str, list[str]]:
@@ -266,11 +280,9 @@ def evaluate_seeds(setting: Path, scene: str, episodes: int) -> dict:
     return {"summary": summary_over_seeds(per_seed), "per_seed": per_seed, "groups": [g.name for g in groups]}
 
 
-def total_seeds(setting: Path) -> int:
-    """How many seeds a setting's runs hold, over its seed groups."""
-    from mjx_quad.checkpoint import read_config
-
-    return sum(read_config(g).train.num_seeds for g in seed_groups(setting))
+def total_seeds(configs: dict) -> int:
+    """How many seeds a setting's runs hold, over its seed groups (seed_group_configs)."""
+    return sum(c.train.num_seeds for c in configs.values())
 
 
 def evaluate_run(run_dir: Path, scene: str, episodes: int) -> dict:

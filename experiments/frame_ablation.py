@@ -25,7 +25,7 @@ from common import (
     output_dir,
     parser,
     positive_int,
-    seed_groups,
+    seed_group_configs,
     total_seeds,
     train_setting,
     write_table,
@@ -38,8 +38,9 @@ def reusable_four_frame_run(runs: Path, seeds: int) -> Path:
     run = runs / "ssd_mamba2"
     if not (is_run(run) or holds_runs(run)):
         finished_run_config(runs, run)  # fails, naming what is missing
-    cfg = finished_run_config(runs, seed_groups(run, runs)[0])
-    found = (cfg.model.backbone, cfg.env.scene_name, cfg.env.depth.frames, total_seeds(run))
+    configs = seed_group_configs(run, runs)
+    cfg = next(iter(configs.values()))  # one setting: one backbone, scene and frame count
+    found = (cfg.model.backbone, cfg.env.scene_name, cfg.env.depth.frames, total_seeds(configs))
     if found != ("ssd_mamba2", "thin", 4, seeds):
         fail(f"--runs {runs}: {run} is (backbone, scene, frames, seeds) = {found}; "
              f"need ('ssd_mamba2', 'thin', 4, {seeds})")  # fmt: skip

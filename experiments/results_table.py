@@ -19,9 +19,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from common import RESULTS, check_one_setting, fail, finished_run_config, is_run, output_dir, parser, pool_spec, write_table
+from common import RESULTS, check_pools, fail, is_run, output_dir, parser, pool_spec, write_table
 
-METRICS = ("return", "collision_times", "distance", "spheres", "fall_rate", "episode_length")
 HEADER = ["run", "seeds x episodes", "Return", "Collision Times", "Distance Moved (m)", "spheres", "fall rate",
           "episode length", "file"]  # fmt: skip
 # What must match for evaluations to pool, besides the runs' settings. Files from before a field
@@ -49,8 +48,8 @@ def summary_over_seeds(per_seed: list[dict]) -> dict:
     return over_seeds(per_seed)
 
 
-def row(label: str, per_seed: list[dict], episodes: int, file: str) -> list:
-    s = summary_over_seeds(per_seed)
+def row(label: str, s: dict, seeds: int, episodes: int, file: str) -> list:
+    """One table row from the summary `s` (summary_over_seeds) of `seeds` seeds."""
 
     def cell(key: str, digits: int = 2) -> str:
         m = s[key]
@@ -60,9 +59,9 @@ def row(label: str, per_seed: list[dict], episodes: int, file: str) -> list:
             f"{m['mean']:.{digits}f} +/- {m['std']:.{digits}f}"  # fmt: skip
 
     collisions = cell("collision_times")
-    if len(per_seed) == 1 and s["collision_times"]["mean"] is not None and s["collision_times"]["n"] < episodes:
+    if seeds == 1 and s["collision_times"]["mean"] is not None and s["collision_times"]["n"] < episodes:
         collisions += f" ({s['collision_times']['n']} of {episodes})"  # the paper counts colliding episodes only
-    return [label, f"{len(per_seed)} x {episodes}", cell("return"), collisions, cell("distance"), cell("spheres"),
+    return [label, f"{seeds} x {episodes}", cell("return"), collisions, cell("distance"), cell("spheres"),
             cell("fall_rate"), cell("episode_length", 0), file]  # fmt: skip
 
 
@@ -106,20 +105,21 @@ def main(argv=None) -> Path:
         fail(f"--eval {args.eval!r} names no evaluation")
     out = output_dir(args.out, RESULTS / "tables") if args.out else runs
     found = {d.name: d for d in sorted(runs.iterdir()) if d.is_dir() and is_run(d)}
-    for _, members in args.pool:  # every name checked before anything is read or written
-        for m in members:
-            if m not in found:
-                fail(f"--pool: no run {m!r} in {runs}; runs there: {', '.join(found)}")
+    check_pools(args.pool, runs, found)  # before anything is read or written
 
     evaluations = {name: load_evaluation(run, names) for name, run in found.items()}
     rows, missing = [], [name for name, e in evaluations.items() if e is None]
     distances = []  # (label, distance {"mean", "std"}, seeds) per row, for --plot
+
+    def add_row(label: str, per_seed: list[dict], episodes: int, file: str) -> None:
+        summary = summary_over_seeds(per_seed)
+        rows.append(row(label, summary, len(per_seed), episodes, file))
+        distances.append((label.strip("*"), summary["distance"], len(per_seed)))
+
     for name, e in evaluations.items():
         if e is not None:
-            rows.append(row(name, e[1]["per_seed"], e[1]["episodes"], e[0]))
-            distances.append((name, summary_over_seeds(e[1]["per_seed"])["distance"], len(e[1]["per_seed"])))
+            add_row(name, e[1]["per_seed"], e[1]["episodes"], e[0])
     for label, members in args.pool:
-        check_one_setting({m: finished_run_config(runs, found[m]) for m in members}, f"--pool {label}")
         got = {m: evaluations[m] for m in members}
         for m, e in got.items():
             if e is None:
@@ -131,8 +131,7 @@ def main(argv=None) -> Path:
                 if a != b:
                     fail(f"--pool {label}: {first} and {m} were evaluated differently ({k}={a!r} vs {b!r})")
         per_seed = [s for m in members for s in got[m][1]["per_seed"]]
-        rows.append(row(f"**{label}**", per_seed, got[first][1]["episodes"], " + ".join(got[m][0] for m in members)))
-        distances.append((label, summary_over_seeds(per_seed)["distance"], len(per_seed)))
+        add_row(f"**{label}**", per_seed, got[first][1]["episodes"], " + ".join(got[m][0] for m in members))
     if not rows:
         fail(f"{runs}: no run has any of eval_{{{','.join(names)}}}.json")
     write_table(out, args.name or names[0], HEADER, rows)

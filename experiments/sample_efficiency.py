@@ -17,9 +17,8 @@ from pathlib import Path
 import numpy as np
 from common import (
     RESULTS,
-    check_one_setting,
+    check_pools,
     fail,
-    finished_run_config,
     holds_runs,
     learning_curves,
     metrics_log,
@@ -57,13 +56,12 @@ def main(argv=None) -> Path:
     names = sorted(d.name for d in runs.iterdir() if metrics_log(d) or holds_runs(d)) if runs.is_dir() else []
     if not names:
         fail(f"--runs {runs}: no runs in it (expected {runs}/<name>/metrics.jsonl or metrics.jsonl.gz); run experiments/baselines.py first")
+    check_pools(args.pool, runs, names)
     series = {n: [n] for n in names}  # curve label -> the runs whose seeds it pools
     for label, members in args.pool:
         for m in members:
-            if m not in series:
-                fail(f"--pool {label}: no run {m!r} left to pool in {runs}; runs: {', '.join(names)}")
-        check_one_setting({m: finished_run_config(runs, runs / m) for m in members}, f"--pool {label}")
-        for m in members:
+            if m not in series:  # a curve replaces its runs' own: each run in one pool at most
+                fail(f"--pool {label}: run {m!r} is in an earlier --pool already")
             del series[m]
         series[label] = members
     out.mkdir(parents=True, exist_ok=True)  # only now: refused input leaves no empty --out behind

@@ -104,5 +104,5 @@ def test_the_committed_three_seed_row():
     per_seed = [s for r in ("ssd_mamba2_shared_bf16", "ssd_mamba2_shared_bf16_seeds1-2")
                 for s in json.loads((runs / r / "eval_thin_cpu.json").read_text())["per_seed"]]  # fmt: skip
     distances = [s["distance"]["mean"] for s in per_seed]
-    row = results_table.row("x", per_seed, 64, "f")
+    row = results_table.row("x", results_table.summary_over_seeds(per_seed), len(per_seed), 64, "f")
     assert row[4] == f"{np.mean(distances):.2f} +/- {np.std(distances):.2f}" == "10.97 +/- 2.79"

@@ -17,7 +17,15 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "experiments"))
 
 import common  # noqa: E402
-from common import backbone_runs, evaluate_seeds, learning_curves, seed_groups, total_seeds, train_setting  # noqa: E402
+from common import (  # noqa: E402
+    backbone_runs,
+    evaluate_seeds,
+    learning_curves,
+    seed_group_configs,
+    seed_groups,
+    total_seeds,
+    train_setting,
+)
 
 from mjx_quad.checkpoint import write_config  # noqa: E402
 from mjx_quad.config import RunConfig, apply_overrides  # noqa: E402
@@ -67,7 +75,7 @@ def test_pooled_evaluation_is_the_spread_over_all_seeds(setting):
     assert distance["n"] == 3
     np.testing.assert_allclose([distance["mean"], distance["std"]], [8.0, np.std([4.0, 8.0, 12.0])])
     assert result["summary"]["collision_times"]["mean"] is None  # no seed collided: no figure, not 0
-    assert total_seeds(setting) == 3
+    assert total_seeds(seed_group_configs(setting)) == 3
 
 
 def test_pooled_curves_keep_every_seed_on_the_steps_all_groups_logged(setting):
