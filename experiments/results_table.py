@@ -10,8 +10,9 @@ Each run folder in RUNS (config.json and summary.json in it) gives a row from it
 LABEL=RUN,RUN,... adds a row over the seeds of those runs, the spread over their seed means, as
 one program of all of them would report; they must be one setting (experiments/common.seed_groups
 checks the same fields) and evaluated alike (scene, episodes, overrides). Rows of runs without
-any of the files are left out and listed. The table goes to RUNS/<first --eval name>.{md,csv}
-(--out DIR and --name NAME to change it).
+any of the files are left out and listed. A name A+B pools the episodes of eval_A.json and
+eval_B.json (one policy on other layouts: `evaluate --eval-seed`) into one row. The table goes to
+RUNS/<first --eval name>.{md,csv} (--out DIR and --name NAME to change it).
 """
 
 from __future__ import annotations
@@ -24,22 +25,44 @@ from common import RESULTS, check_pools, fail, is_run, output_dir, parser, pool_
 HEADER = ["run", "seeds x episodes", "Return", "Collision Times", "Distance Moved (m)", "spheres", "fall rate",
           "episode length", "file"]  # fmt: skip
 # What must match for evaluations to pool, besides the runs' settings. Files from before a field
-# existed read as its value then (scene overrides came in session 32).
-SAME_EVALUATION = ("env", "episodes", "steps", "deterministic", "randomize", "scene_overrides")
-BEFORE_FIELD = {"scene_overrides": []}
+# existed read as its value then (scene overrides came in session 32, the layouts' seed in 34).
+SAME_EVALUATION = ("env", "episodes", "steps", "deterministic", "randomize", "scene_overrides", "eval_seed")
+BEFORE_FIELD = {"scene_overrides": [], "eval_seed": 1234}  # evaluate's default seed of the layouts
+
+
+def read_evaluation(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        fail(f"{path}: not an evaluation JSON ({e})")
 
 
 def load_evaluation(run: Path, names: list[str]) -> tuple[str, dict] | None:
-    """(file name, evaluation) of the first eval_<name>.json in `run`, or None."""
+    """(file name, evaluation) of the first eval_<name>.json in `run`, or None. A name A+B+... is
+    the episodes of eval_A.json, eval_B.json, ... pooled, where the run has all of them."""
     for name in names:
-        path = run / f"eval_{name}.json"
-        if path.is_file():
-            try:
-                result = json.loads(path.read_text())
-                return path.name, result
-            except json.JSONDecodeError as e:
-                fail(f"{path}: not an evaluation JSON ({e})")
+        paths = [run / f"eval_{part}.json" for part in name.split("+")]
+        if all(p.is_file() for p in paths):
+            parts = [read_evaluation(p) for p in paths]
+            return "+".join(p.name for p in paths), parts[0] if len(parts) == 1 else pool_layouts(run, paths, parts)
     return None
+
+
+def pool_layouts(run: Path, paths: list[Path], parts: list[dict]) -> dict:
+    """One evaluation over the episodes of `parts`: the same policy evaluated alike on other layouts."""
+    seeds = {}
+    for path, e in zip(paths, parts):
+        for k in (*SAME_EVALUATION, "seeds"):
+            if k not in ("episodes", "eval_seed") and e.get(k, BEFORE_FIELD.get(k)) != parts[0].get(k, BEFORE_FIELD.get(k)):
+                fail(f"{run}: {paths[0].name} and {path.name} were evaluated differently ({k}); only the layouts' seed may differ")
+        seed = e.get("eval_seed", BEFORE_FIELD["eval_seed"])
+        if seed in seeds:
+            fail(f"{run}: {seeds[seed]} and {path.name} share the layouts' seed {seed}, so their episodes would count twice")
+        seeds[seed] = path.name
+    from mjx_quad.evaluate import pool_over_episodes  # lazily, as every experiment imports mjx_quad
+
+    per_seed = [pool_over_episodes([e["per_seed"][i] for e in parts]) for i in range(len(parts[0]["per_seed"]))]
+    return {**parts[0], "episodes": sum(e["episodes"] for e in parts), "eval_seed": list(seeds), "per_seed": per_seed}
 
 
 def summary_over_seeds(per_seed: list[dict]) -> dict:
@@ -92,7 +115,7 @@ def plot_distances(distances: list[tuple[str, dict, int]], path: Path, title: st
 def main(argv=None) -> Path:
     p = parser(__doc__)
     p.add_argument("runs", help="folder of run folders (config.json, summary.json, eval_*.json)")
-    p.add_argument("--eval", required=True, help="comma-separated eval_<NAME>.json names, first found per run wins")
+    p.add_argument("--eval", required=True, help="comma-separated eval_<NAME>.json names (first found per run wins); A+B pools episodes")
     p.add_argument("--pool", type=pool_spec, action="append", default=[], help="LABEL=RUN,RUN,...: one row over their seeds")
     p.add_argument("--name", default=None, help="table file name (default: the first --eval name)")
     p.add_argument("--plot", action="store_true", help="also <name>.png: each row's distance as a bar, +/- its std")

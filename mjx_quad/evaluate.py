@@ -103,7 +103,7 @@ def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, s
     out = {"checkpoint": str(checkpoint), "step": first.step, "train_env": train_cfg.env.scene_name, "env": env_name,
            "backbone": train_cfg.model.backbone, "episodes": episodes, "seeds": num_seeds, "steps": steps,
            "deterministic": deterministic, "randomize": randomize, "scene_overrides": list(scene_overrides),
-           "per_seed": per_seed, "spread": spread, "summary": summary}  # fmt: skip
+           "eval_seed": eval_seed, "per_seed": per_seed, "spread": spread, "summary": summary}  # fmt: skip
     if record:
         out["trajectory"] = trajectory
         out["env_object"] = env
@@ -179,6 +179,29 @@ def summary_over_seeds(per_seed: list[dict]) -> dict:
     if len(per_seed) == 1:
         return per_seed[0]
     return {k: _mean_std([p[k]["mean"] for p in per_seed]) for k in per_seed[0]}
+
+
+def pool_over_episodes(parts: list[dict]) -> dict:
+    """One seed's statistics over the episodes of several evaluations of it (each a per-seed dict as
+    `_summarise` writes it, over disjoint episodes: other layout seeds). Exact, since each metric
+    holds the count, mean and population std of its episodes; the fall rate, one fraction per part,
+    is weighted by the part's episodes (its distance count)."""
+    out = {}
+    for k in parts[0]:
+        if k == "fall_rate":
+            w = np.asarray([p["distance"]["n"] for p in parts], float)
+            out[k] = {"mean": float(np.dot(w, [p[k]["mean"] for p in parts]) / w.sum()), "std": 0.0, "n": 1}
+            continue
+        got = [p[k] for p in parts if p[k]["n"] > 0]
+        if not got:
+            out[k] = {"mean": None, "std": None, "n": 0}
+            continue
+        n = np.asarray([g["n"] for g in got], float)
+        mean = np.asarray([g["mean"] for g in got])
+        second = np.asarray([g["std"] for g in got]) ** 2 + mean**2  # E[x^2] of each part
+        m = float(np.dot(n, mean) / n.sum())
+        out[k] = {"mean": m, "std": float(np.sqrt(max(np.dot(n, second) / n.sum() - m * m, 0.0))), "n": int(n.sum())}
+    return out
 
 
 def _mean_std(values) -> dict:

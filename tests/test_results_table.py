@@ -106,3 +106,44 @@ def test_the_committed_three_seed_row():
     distances = [s["distance"]["mean"] for s in per_seed]
     row = results_table.row("x", results_table.summary_over_seeds(per_seed), len(per_seed), 64, "f")
     assert row[4] == f"{np.mean(distances):.2f} +/- {np.std(distances):.2f}" == "10.97 +/- 2.79"
+
+
+def test_evaluations_on_other_layouts_pool_their_episodes(tmp_path):
+    # Two evaluations of one policy on other layouts (evaluate --eval-seed), written from raw
+    # episodes; the pooled row must be the statistics of all the episodes at once.
+    from mjx_quad.evaluate import _mean_std
+
+    rng = np.random.default_rng(0)
+    raw = [{"distance": rng.normal(10, 4, n), "collisions": rng.integers(0, 3, n) * rng.integers(0, 90, n),
+            "fell": rng.random(n) < 0.4} for n in (8, 24)]  # fmt: skip
+    run = make_run(tmp_path, "a", [0.0])
+    for name, r, seed in (("thin_cpu", raw[0], 1234), ("thin_cpu_layouts1", raw[1], 1)):
+        c = r["collisions"]
+        per_seed = {k: _mean_std(r["distance"]) for k in ("return", "distance", "spheres", "episode_length")}
+        per_seed |= {"collision_times": _mean_std(c[c > 0]), "fall_rate": _mean_std([r["fell"].mean()])}
+        (run / f"eval_{name}.json").write_text(json.dumps({
+            "env": "thin", "episodes": len(c), "steps": 999, "deterministic": True, "randomize": False,
+            "eval_seed": seed, "seeds": 1, "per_seed": [per_seed]}))  # fmt: skip
+    out = results_table.main([str(tmp_path), "--eval", "thin_cpu+thin_cpu_layouts1", "--name", "t", "--out", str(tmp_path / "t")])
+    got = table_rows(out, "t")["a"]
+    d = np.concatenate([r["distance"] for r in raw])
+    c = np.concatenate([r["collisions"] for r in raw])
+    fell = np.concatenate([r["fell"] for r in raw])
+    assert got[0] == "1 x 32"
+    assert got[3] == f"{d.mean():.2f} +/- {d.std():.2f}"
+    assert got[2].startswith(f"{c[c > 0].mean():.2f} +/- {c[c > 0].std():.2f} ({(c > 0).sum()} of 32)")
+    assert got[5] == f"{fell.mean():.2f}"
+    assert got[-1] == "eval_thin_cpu.json+eval_thin_cpu_layouts1.json"
+
+
+def test_layouts_pooled_twice_or_evaluated_differently_are_refused(tmp_path, capsys):
+    run = make_run(tmp_path, "a", [4.0])  # eval_thin_cpu.json from before the layouts' seed was saved
+    twin = json.loads((run / "eval_thin_cpu.json").read_text())
+    (run / "eval_again.json").write_text(json.dumps({**twin, "eval_seed": 1234}))
+    (run / "eval_stochastic.json").write_text(json.dumps({**twin, "eval_seed": 1, "deterministic": False}))
+    for name, named in (("thin_cpu+again", "share the layouts' seed 1234"), ("thin_cpu+stochastic", "(deterministic)")):
+        with pytest.raises(SystemExit):
+            results_table.main([str(tmp_path), "--eval", name, "--name", "t", "--out", str(tmp_path / "t")])
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and named in err, err
+    assert not (tmp_path / "t").exists()
