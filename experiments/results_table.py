@@ -62,7 +62,8 @@ def pool_layouts(run: Path, paths: list[Path], parts: list[dict]) -> dict:
     from mjx_quad.evaluate import pool_over_episodes  # lazily, as every experiment imports mjx_quad
 
     per_seed = [pool_over_episodes([e["per_seed"][i] for e in parts]) for i in range(len(parts[0]["per_seed"]))]
-    return {**parts[0], "episodes": sum(e["episodes"] for e in parts), "eval_seed": list(seeds), "per_seed": per_seed}
+    first = {k: v for k, v in parts[0].items() if k != "summary"}  # its own summary is not the pool's
+    return {**first, "episodes": sum(e["episodes"] for e in parts), "eval_seed": list(seeds), "per_seed": per_seed}
 
 
 def summary_over_seeds(per_seed: list[dict]) -> dict:
