@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import csv
 import gzip
+import io
 import json
 import sys
 from pathlib import Path
@@ -387,11 +388,15 @@ def fmt(ms: dict | tuple | None) -> str:
 
 
 def write_table(out: Path, name: str, header: list[str], rows: list[list]) -> None:
-    """`name`.csv and `name`.md in `out`."""
+    """`name`.csv and `name`.md in `out`, each written whole or not at all (an interrupted run
+    leaves the previous table, never a cut one)."""
+    from mjx_quad.checkpoint import write_text_atomic  # lazily: it imports jax and orbax (seconds)
+
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / f"{name}.csv", "w", newline="") as f:
-        csv.writer(f).writerows([header, *rows])
+    text = io.StringIO(newline="")
+    csv.writer(text).writerows([header, *rows])
+    write_text_atomic(out / f"{name}.csv", text.getvalue())
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
-    (out / f"{name}.md").write_text("\n".join(lines) + "\n")
+    write_text_atomic(out / f"{name}.md", "\n".join(lines) + "\n")
     print("\n".join(lines))

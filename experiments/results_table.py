@@ -127,6 +127,9 @@ def main(argv=None) -> Path:
     names = [n for n in args.eval.split(",") if n]
     if not names:
         fail(f"--eval {args.eval!r} names no evaluation")
+    for flag, name in [("--eval", n) for n in names] + [("--name", args.name)] * (args.name is not None):
+        if not name or "/" in name or name.startswith("."):
+            fail(f"{flag} {name!r}: a plain file name is expected (no '/' or leading '.'); --out DIR picks the folder")
     out = output_dir(args.out, RESULTS / "tables") if args.out else runs
     found = {d.name: d for d in sorted(runs.iterdir()) if d.is_dir() and is_run(d)}
     check_pools(args.pool, runs, found)  # before anything is read or written

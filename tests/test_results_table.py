@@ -86,6 +86,8 @@ def test_a_pool_of_different_settings_or_evaluations_is_refused(tmp_path, capsys
     (["--pool", "ab=a,zz"], "no run 'zz'"),
     (["--pool", "ab=a"], "two runs or more"),
     (["--eval", "rugged_cpu"], "no run has any of eval_{rugged_cpu}.json"),
+    (["--name", "../escape"], "--name '../escape': a plain file name is expected"),
+    (["--eval", "thin_cpu,../a/eval_thin_cpu"], "--eval '../a/eval_thin_cpu': a plain file name is expected"),
 ])  # fmt: skip
 def test_bad_input_is_refused_before_anything_is_written(tmp_path, capsys, argv, named):
     make_run(tmp_path, "a", [4.0])
@@ -95,7 +97,7 @@ def test_bad_input_is_refused_before_anything_is_written(tmp_path, capsys, argv,
     with pytest.raises(SystemExit):
         results_table.main(args)
     assert named in capsys.readouterr().err
-    assert not (tmp_path / "t").exists()
+    assert not (tmp_path / "t").exists() and not (tmp_path / "escape.md").exists()
 
 
 def test_the_committed_three_seed_row():
