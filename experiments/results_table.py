@@ -18,6 +18,7 @@ RUNS/<first --eval name>.{md,csv} (--out DIR and --name NAME to change it).
 from __future__ import annotations
 
 import json
+import textwrap
 from pathlib import Path
 
 from common import RESULTS, check_pools, fail, is_run, output_dir, parser, pool_spec, write_table
@@ -106,7 +107,7 @@ def plot_distances(distances: list[tuple[str, dict, int]], path: Path, title: st
     ax.set_yticks(y, [f"{label} ({seeds} seeds)" if seeds > 1 else label for label, _, seeds in distances])
     ax.axvline(0.0, color="black", linewidth=0.8)
     ax.set_xlabel("distance moved (m)\n+/- std over episodes (grey), over seed means (blue)")
-    ax.set_title(title)
+    ax.set_title(textwrap.fill(title, 70), fontsize=10)  # a pooled name of several files is long
     ax.grid(axis="x", alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -163,7 +164,8 @@ def main(argv=None) -> Path:
         fail(f"{runs}: no run has any of eval_{{{','.join(names)}}}.json")
     write_table(out, args.name or names[0], HEADER, rows)
     if args.plot:
-        plot_distances(distances, out / f"{args.name or names[0]}.png", f"{runs.name}: eval_{{{','.join(names)}}}")
+        files = " or ".join(" + ".join(f"eval_{part}" for part in name.split("+")) for name in names)
+        plot_distances(distances, out / f"{args.name or names[0]}.png", f"{runs.name}: {files}")
     if missing:
         print(f"(no eval_{{{','.join(names)}}}.json in: {', '.join(missing)})")
     return out
