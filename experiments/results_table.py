@@ -128,7 +128,10 @@ def main(argv=None) -> Path:
     names = [n for n in args.eval.split(",") if n]
     if not names:
         fail(f"--eval {args.eval!r} names no evaluation")
-    for flag, name in [("--eval", n) for n in names] + [("--name", args.name)] * (args.name is not None):
+    file_names = [("--eval", part) for name in names for part in name.split("+")]  # each part is read as eval_<part>.json
+    if args.name is not None:
+        file_names.append(("--name", args.name))
+    for flag, name in file_names:
         if not name or "/" in name or name.startswith("."):
             fail(f"{flag} {name!r}: a plain file name is expected (no '/' or leading '.'); --out DIR picks the folder")
     out = output_dir(args.out, RESULTS / "tables") if args.out else runs
