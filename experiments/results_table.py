@@ -38,11 +38,11 @@ def read_evaluation(path: Path) -> dict:
         fail(f"{path}: not an evaluation JSON ({e})")
 
 
-def load_evaluation(run: Path, names: list[str]) -> tuple[str, dict] | None:
-    """(file name, evaluation) of the first eval_<name>.json in `run`, or None. A name A+B+... is
-    the episodes of eval_A.json, eval_B.json, ... pooled, where the run has all of them."""
-    for name in names:
-        paths = [run / f"eval_{part}.json" for part in name.split("+")]
+def load_evaluation(run: Path, choices: list[list[str]]) -> tuple[str, dict] | None:
+    """(file name, evaluation) of the first choice `run` has, or None. A choice [A, B, ...] (the
+    --eval name A+B+...) is the episodes of eval_A.json, eval_B.json, ... pooled."""
+    for parts in choices:
+        paths = [run / f"eval_{part}.json" for part in parts]
         if all(p.is_file() for p in paths):
             parts = [read_evaluation(p) for p in paths]
             return "+".join(p.name for p in paths), parts[0] if len(parts) == 1 else pool_layouts(run, paths, parts)
@@ -128,7 +128,8 @@ def main(argv=None) -> Path:
     names = [n for n in args.eval.split(",") if n]
     if not names:
         fail(f"--eval {args.eval!r} names no evaluation")
-    file_names = [("--eval", part) for name in names for part in name.split("+")]  # each part is read as eval_<part>.json
+    choices = [name.split("+") for name in names]  # each part is read as eval_<part>.json
+    file_names = [("--eval", part) for parts in choices for part in parts]
     if args.name is not None:
         file_names.append(("--name", args.name))
     for flag, name in file_names:
@@ -138,7 +139,7 @@ def main(argv=None) -> Path:
     found = {d.name: d for d in sorted(runs.iterdir()) if d.is_dir() and is_run(d)}
     check_pools(args.pool, runs, found)  # before anything is read or written
 
-    evaluations = {name: load_evaluation(run, names) for name, run in found.items()}
+    evaluations = {name: load_evaluation(run, choices) for name, run in found.items()}
     rows, missing = [], [name for name, e in evaluations.items() if e is None]
     distances = []  # (label, distance {"mean", "std"}, seeds) per row, for --plot
 
@@ -165,10 +166,11 @@ def main(argv=None) -> Path:
         add_row(f"**{label}**", per_seed, got[first][1]["episodes"], " + ".join(got[m][0] for m in members))
     if not rows:
         fail(f"{runs}: no run has any of eval_{{{','.join(names)}}}.json")
-    write_table(out, args.name or names[0], HEADER, rows)
+    table_name = args.name or names[0]
+    write_table(out, table_name, HEADER, rows)
     if args.plot:
-        files = " or ".join(" + ".join(f"eval_{part}" for part in name.split("+")) for name in names)
-        plot_distances(distances, out / f"{args.name or names[0]}.png", f"{runs.name}: {files}")
+        files = " or ".join(" + ".join(f"eval_{part}" for part in parts) for parts in choices)
+        plot_distances(distances, out / f"{table_name}.png", f"{runs.name}: {files}")
     if missing:
         print(f"(no eval_{{{','.join(names)}}}.json in: {', '.join(missing)})")
     return out
