@@ -210,6 +210,19 @@ class RandomizationConfig:
             if lo > hi or lo < 0:
                 raise ValueError(f"env.randomization.{f.name}=({lo}, {hi}): need 0 <= low <= high")
 
+    def only(self, factors: tuple[str, ...], robot: RobotConfig) -> RandomizationConfig:
+        """On, with every range outside `factors` pinned to `robot`'s nominal value: a probe of which
+        factors a policy is sensitive to (`evaluate --randomize-only latency`)."""
+        for name in factors:
+            _choice("randomisation factor", name, RANDOMIZATION_FACTORS)
+        nominal = {"kp": robot.kp, "kd": robot.kd, "friction": robot.friction, "inertia_scale": 1.0,
+                   "mass_scale": 1.0, "motor_friction": 0.0, "motor_strength": 1.0, "latency": 0.0}  # fmt: skip
+        pinned = {n: (nominal[n],) * 2 for n in RANDOMIZATION_FACTORS if n not in factors}
+        return dataclasses.replace(self, enabled=True, **pinned)
+
+
+RANDOMIZATION_FACTORS = tuple(f.name for f in dataclasses.fields(RandomizationConfig) if f.name != "enabled")
+
 
 @dataclasses.dataclass(frozen=True)
 class CurriculumConfig:

@@ -2,9 +2,12 @@
 
     python -m mjx_quad.evaluate --checkpoint runs/thin_ssd_mamba2_s0 --env rugged --episodes 64
     python -m mjx_quad.evaluate --checkpoint runs/thin_ssd_mamba2_s0 --env flat env.scene.wall_y=3.1
+    python -m mjx_quad.evaluate --checkpoint runs/thin_ssd_mamba2_s0 --randomize-only latency,friction
 
 The second is a probe: `flat` with `thin`'s side walls added (env.scene.FIELD=VALUE overrides change
-the evaluation scene's layout, nothing else).
+the evaluation scene's layout, nothing else). The third draws the sensing latency (proprioception
+and depth) and the friction from their training ranges every episode; the rest of the robot stays
+nominal.
 
 All episodes run in parallel on the device, one per environment, for a full episode (999 steps) or
 until they end. Domain randomisation is off unless --randomize; obstacles are at full density.
@@ -24,7 +27,7 @@ import sys
 import numpy as np
 
 from mjx_quad.cli import output_file_problem
-from mjx_quad.config import SCENES, TrainConfig, apply_overrides
+from mjx_quad.config import RANDOMIZATION_FACTORS, SCENES, TrainConfig, apply_overrides
 from mjx_quad.xla_flags import apply_default_xla_flags
 
 
@@ -41,6 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="act with the Gaussian mean (default)")  # fmt: skip
     group.add_argument("--stochastic", dest="deterministic", action="store_false", help="sample actions")
     p.add_argument("--randomize", action="store_true", help="keep domain randomisation on")
+    p.add_argument("--randomize-only", type=lambda v: tuple(v.split(",")), default=None, metavar="FACTOR[,FACTOR]",
+                   help=f"randomise only these factors ({', '.join(RANDOMIZATION_FACTORS)}) over their "
+                        "training ranges; the rest stay nominal")  # fmt: skip
     p.add_argument("--eval-seed", type=int, default=1234, help="seed of the evaluation layouts")
     p.add_argument("--video", default=None, help="write seed 0, episode 0 as .gif (or .mp4 with imageio-ffmpeg)")
     p.add_argument("--json", default=None, help="write the results as JSON here")
@@ -53,11 +59,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, seeds: int | None = None,
              max_steps: int | None = None, deterministic: bool = True, randomize: bool = False,
-             eval_seed: int = 1234, record: bool = False, scene_overrides: tuple[str, ...] = ()) -> dict:  # fmt: skip
+             eval_seed: int = 1234, record: bool = False, scene_overrides: tuple[str, ...] = (),
+             randomize_only: tuple[str, ...] | None = None) -> dict:  # fmt: skip
     """Runs the evaluation; returns {"per_seed": [...], "summary": {...}, "spread": "seeds" or "episodes",
     "trajectory": ... if record}. Each metric is {"mean", "std", "n"}: per seed over its episodes; in the
     summary over seeds, or over episodes when there is one seed. `scene_overrides` ("env.scene.FIELD=VALUE")
-    change the named scene's layout, as probes of what a policy reacts to (walls on `flat`, say)."""
+    change the named scene's layout, as probes of what a policy reacts to (walls on `flat`, say).
+    `randomize_only` turns randomisation on for those factors alone, the rest at the nominal robot."""
     import jax
 
     from mjx_quad.checkpoint import load_policy
@@ -78,6 +86,9 @@ def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, s
     # Applied on the run config, so errors name the full path (env.scene.FIELD).
     env_cfg = apply_overrides(dataclasses.replace(train_cfg, env=env_cfg), [
         f"env.randomization.enabled={randomize}", "env.curriculum.enabled=False", *scene_overrides]).env  # fmt: skip
+    if randomize_only is not None:
+        env_cfg = dataclasses.replace(env_cfg, randomization=env_cfg.randomization.only(randomize_only, env_cfg.robot))
+        randomize = True
     env_cfg.validate()
     steps = env_cfg.termination.episode_length if max_steps is None else max_steps
     if steps > env_cfg.termination.episode_length:
@@ -102,7 +113,9 @@ def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, s
     summary = summary_over_seeds(per_seed)
     out = {"checkpoint": str(checkpoint), "step": first.step, "train_env": train_cfg.env.scene_name, "env": env_name,
            "backbone": train_cfg.model.backbone, "episodes": episodes, "seeds": num_seeds, "steps": steps,
-           "deterministic": deterministic, "randomize": randomize, "scene_overrides": list(scene_overrides),
+           "deterministic": deterministic, "randomize": randomize,
+           "randomize_only": None if randomize_only is None else list(randomize_only),
+           "scene_overrides": list(scene_overrides),
            "eval_seed": eval_seed, "per_seed": per_seed, "spread": spread, "summary": summary}  # fmt: skip
     if record:
         out["trajectory"] = trajectory
@@ -239,6 +252,10 @@ def format_table(result: dict) -> str:
     head = f"{result['backbone']} trained on {result['train_env']}, evaluated on {result['env']} " \
            f"({result['seeds']} seed(s) x {result['episodes']} episodes, {result['steps']} steps, " \
            f"{'deterministic' if result['deterministic'] else 'stochastic'})"  # fmt: skip
+    if result.get("randomize_only") is not None:
+        head += f", randomising {', '.join(result['randomize_only'])} only"
+    elif result.get("randomize"):
+        head += ", with domain randomisation"
     if result.get("scene_overrides"):
         head += f", with {' '.join(result['scene_overrides'])}"
     rows = [("Return", cell("return")), ("Collision Times", cell("collision_times")),
@@ -342,7 +359,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = evaluate(args.checkpoint, args.env, args.episodes, args.seeds, args.max_steps, args.deterministic,
                           args.randomize, args.eval_seed, record=bool(args.video),
-                          scene_overrides=tuple(args.scene_overrides))  # fmt: skip
+                          scene_overrides=tuple(args.scene_overrides), randomize_only=args.randomize_only)  # fmt: skip
     except (CheckpointError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from conftest import BATCH, env_and_fns, smoke_config
 
+from mjx_quad.config import RANDOMIZATION_FACTORS, RandomizationConfig, RobotConfig
 from mjx_quad.envs import ENVS, make_env, robot
-from mjx_quad.envs.randomize import nominal_params
+from mjx_quad.envs.randomize import nominal_params, sample_params
 
 SCENE = "thin"
 
@@ -232,6 +233,27 @@ def test_randomisation_samples_within_ranges(thin):
         assert v.min() >= lo and v.max() <= hi and v.std() > 0
     assert np.asarray(p.mass_scale).min() >= dr.mass_scale[0] and np.asarray(p.mass_scale).max() <= dr.mass_scale[1]
     assert np.asarray(p.latency_substeps).max() <= round(dr.latency[1] / env.config.robot.sim_dt)
+
+
+def test_randomising_one_factor_keeps_the_rest_of_the_robot_nominal():
+    # `evaluate --randomize-only`: the draws outside the named factors must be the nominal robot.
+    robot_cfg, num_bodies = RobotConfig(), 13
+    keys = jax.random.split(jax.random.PRNGKey(0), 64)
+    nominal = nominal_params(robot_cfg, num_bodies)
+
+    def draws(cfg):
+        return jax.vmap(lambda k: sample_params(k, cfg, robot_cfg, num_bodies))(keys)
+
+    none = draws(RandomizationConfig().only((), robot_cfg))
+    jax.tree.map(lambda x, n: np.testing.assert_allclose(x, np.broadcast_to(n, x.shape), rtol=1e-6), none, nominal)
+    latency_only = draws(RandomizationConfig().only(("latency",), robot_cfg))
+    for name in ("kp", "kd", "friction", "motor_strength", "motor_friction", "mass_scale", "inertia_scale"):
+        got = np.asarray(getattr(latency_only, name))
+        np.testing.assert_allclose(got, np.broadcast_to(getattr(nominal, name), got.shape), rtol=1e-6, err_msg=name)
+    lag = np.asarray(latency_only.latency_substeps)
+    assert lag.min() >= 0 and lag.max() <= round(0.04 / robot_cfg.sim_dt) and lag.std() > 0
+    with pytest.raises(ValueError, match=f"^unknown randomisation factor 'lag'; valid: {', '.join(RANDOMIZATION_FACTORS)}$"):
+        RandomizationConfig().only(("latency", "lag"), robot_cfg)
 
 
 def test_make_env_rejects_unknown_names():

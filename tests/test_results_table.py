@@ -71,9 +71,10 @@ def test_the_first_named_file_a_run_has_is_used(tmp_path):
     (["model.compute_dtype=bfloat16"], None, "model.compute_dtype='float32' vs 'bfloat16'"),
     ([], {"episodes": 16}, "evaluated differently (episodes=8 vs 16)"),
     ([], {"scene_overrides": ["env.scene.wall_y=0.0"]}, "scene_overrides=[] vs ['env.scene.wall_y=0.0']"),
+    ([], {"randomize_only": ["latency"]}, "randomize_only=None vs ['latency']"),
 ])  # fmt: skip
 def test_a_pool_of_different_settings_or_evaluations_is_refused(tmp_path, capsys, second, evaluation, named):
-    make_run(tmp_path, "a", [4.0])  # written before scene overrides existed: no such key, read as []
+    make_run(tmp_path, "a", [4.0])  # written before scene overrides and randomize_only existed: read as [], None
     make_run(tmp_path, "b", [8.0], overrides=second, evaluation=evaluation)
     with pytest.raises(SystemExit) as e:
         results_table.main([str(tmp_path), "--eval", "thin_cpu", "--pool", "ab=a,b", "--out", str(tmp_path / "t")])

@@ -95,6 +95,7 @@ def test_unknown_video_format_fails_at_once_and_writes_nothing(smoke, tmp_path):
         (["env.scene.foo=1"], "error: unknown config field 'env.scene.foo'; SceneConfig has: terrain, obstacle,"),
         (["env.depth.height=8"], "error: override 'env.depth.height=8': evaluation may change only the scene"),
         (["--env", "flat", "env.scene.obstacle=cube"], "error: unknown env.scene.obstacle 'cube'; valid: none, pillar"),
+        (["--randomize-only", "latency,lag"], "error: unknown randomisation factor 'lag'; valid: kp, kd,"),
     ],
 )
 def test_bad_evaluation_input_fails_before_evaluating_and_writes_nothing(smoke, args, message, tmp_path, monkeypatch,
@@ -109,25 +110,39 @@ def test_bad_evaluation_input_fails_before_evaluating_and_writes_nothing(smoke, 
     assert not any(tmp_path.iterdir())
 
 
-def test_scene_overrides_change_only_the_evaluation_scene(smoke, monkeypatch):
-    # Walls on the empty plane: the probe of session 32 (what does a thin-trained policy walk towards?).
+def _evaluation_env(smoke, monkeypatch, *args, **kwargs):
+    """(trained env config, the env config `evaluate(smoke.run, *args, **kwargs)` would evaluate on),
+    caught before anything compiles."""
     from mjx_quad import evaluate
     from mjx_quad.checkpoint import read_config
-    from mjx_quad.config import SCENES
 
     seen = {}
 
-    def capture(train_cfg, env_cfg, *args):
+    def capture(train_cfg, env_cfg, *rest):
         seen["env"] = env_cfg
         raise RuntimeError("captured")
 
     monkeypatch.setattr(evaluate, "_eval_program", capture)
     with pytest.raises(RuntimeError, match="captured"):
-        evaluate.evaluate(str(smoke.run), "flat", episodes=2, scene_overrides=("env.scene.wall_y=3.1",))
-    trained, env = read_config(smoke.run).env, seen["env"]
+        evaluate.evaluate(str(smoke.run), *args, **kwargs)
+    return read_config(smoke.run).env, seen["env"]
+
+
+def test_scene_overrides_change_only_the_evaluation_scene(smoke, monkeypatch):
+    # Walls on the empty plane: the probe of session 32 (what does a thin-trained policy walk towards?).
+    from mjx_quad.config import SCENES
+
+    trained, env = _evaluation_env(smoke, monkeypatch, "flat", episodes=2, scene_overrides=("env.scene.wall_y=3.1",))
     assert env.scene_name == "flat" and env.scene.wall_y == 3.1
     assert dataclasses.replace(env.scene, wall_y=0.0) == SCENES["flat"]  # nothing else of the scene moved
     assert (env.robot, env.depth, env.reward) == (trained.robot, trained.depth, trained.reward)
+
+
+def test_randomize_only_draws_the_named_factors_and_pins_the_rest(smoke, monkeypatch):
+    trained, env = _evaluation_env(smoke, monkeypatch, episodes=2, randomize_only=("friction", "latency"))
+    dr = env.randomization
+    assert dr.enabled and (dr.friction, dr.latency) == (trained.randomization.friction, trained.randomization.latency)
+    assert dr.kp == (trained.robot.kp,) * 2 and dr.mass_scale == (1.0, 1.0) and dr.motor_friction == (0.0, 0.0)
 
 
 def test_an_export_archive_as_checkpoint_says_to_unpack_it(smoke, tmp_path, monkeypatch, capsys):
