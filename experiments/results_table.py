@@ -26,11 +26,11 @@ from common import RESULTS, check_pools, fail, is_run, output_dir, parser, pool_
 HEADER = ["run", "seeds x episodes", "Return", "Collision Times", "Distance Moved (m)", "spheres", "fall rate",
           "episode length", "file"]  # fmt: skip
 # What must match for evaluations to pool, besides the runs' settings. Files from before a field
-# existed read as its value then (scene overrides came in session 32, the layouts' seed in 34).
+# existed read as its value then (scene overrides came in session 32, the layouts' seed in 34,
+# randomize_only in 39).
 SAME_EVALUATION = ("env", "episodes", "steps", "deterministic", "randomize", "randomize_only", "scene_overrides",
                    "eval_seed")  # fmt: skip
-# What files written before a field existed meant by it (1234: evaluate's default seed of the layouts).
-BEFORE_FIELD = {"randomize_only": None, "scene_overrides": [], "eval_seed": 1234}
+BEFORE_FIELD = {"randomize_only": None, "scene_overrides": [], "eval_seed": 1234}  # evaluate's default seed of the layouts
 
 
 def read_evaluation(path: Path) -> dict:

@@ -48,6 +48,12 @@ class RobotConfig:
     def n_substeps(self) -> int:
         return int(round(self.ctrl_dt / self.sim_dt))
 
+    def nominal_factors(self) -> dict[str, float]:
+        """The value each domain-randomisation factor (RandomizationConfig's ranges) takes on this
+        robot when it is not randomised: scales 1, added friction and latency 0."""
+        return {"kp": self.kp, "kd": self.kd, "friction": self.friction, "inertia_scale": 1.0, "mass_scale": 1.0,
+                "motor_friction": 0.0, "motor_strength": 1.0, "latency": 0.0}  # fmt: skip
+
     def validate(self) -> None:
         ratio = self.ctrl_dt / self.sim_dt
         if self.sim_dt <= 0 or self.ctrl_dt <= 0 or abs(ratio - round(ratio)) > 1e-6:
@@ -215,8 +221,7 @@ class RandomizationConfig:
         factors a policy is sensitive to (`evaluate --randomize-only latency`)."""
         for name in factors:
             _choice("randomisation factor", name, RANDOMIZATION_FACTORS)
-        nominal = {"kp": robot.kp, "kd": robot.kd, "friction": robot.friction, "inertia_scale": 1.0,
-                   "mass_scale": 1.0, "motor_friction": 0.0, "motor_strength": 1.0, "latency": 0.0}  # fmt: skip
+        nominal = robot.nominal_factors()
         pinned = {n: (nominal[n],) * 2 for n in RANDOMIZATION_FACTORS if n not in factors}
         return dataclasses.replace(self, enabled=True, **pinned)
 

@@ -88,7 +88,6 @@ def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, s
         f"env.randomization.enabled={randomize}", "env.curriculum.enabled=False", *scene_overrides]).env  # fmt: skip
     if randomize_only is not None:
         env_cfg = dataclasses.replace(env_cfg, randomization=env_cfg.randomization.only(randomize_only, env_cfg.robot))
-        randomize = True
     env_cfg.validate()
     steps = env_cfg.termination.episode_length if max_steps is None else max_steps
     if steps > env_cfg.termination.episode_length:
@@ -113,7 +112,7 @@ def evaluate(checkpoint: str, env_name: str | None = None, episodes: int = 32, s
     summary = summary_over_seeds(per_seed)
     out = {"checkpoint": str(checkpoint), "step": first.step, "train_env": train_cfg.env.scene_name, "env": env_name,
            "backbone": train_cfg.model.backbone, "episodes": episodes, "seeds": num_seeds, "steps": steps,
-           "deterministic": deterministic, "randomize": randomize,
+           "deterministic": deterministic, "randomize": env_cfg.randomization.enabled,
            "randomize_only": None if randomize_only is None else list(randomize_only),
            "scene_overrides": list(scene_overrides),
            "eval_seed": eval_seed, "per_seed": per_seed, "spread": spread, "summary": summary}  # fmt: skip

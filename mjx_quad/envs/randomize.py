@@ -33,12 +33,16 @@ class PhysicsParams:
 
 
 def nominal_params(robot: RobotConfig, num_bodies: int) -> PhysicsParams:
+    v = robot.nominal_factors()
     return PhysicsParams(
-        kp=jnp.float32(robot.kp), kd=jnp.float32(robot.kd),
-        motor_strength=jnp.ones(NUM_JOINTS), motor_friction=jnp.zeros(NUM_JOINTS),
-        friction=jnp.float32(robot.friction),
-        mass_scale=jnp.ones(num_bodies), inertia_scale=jnp.ones(num_bodies),
-        latency_substeps=jnp.int32(0), latency_frames=jnp.int32(0),
+        kp=jnp.float32(v["kp"]), kd=jnp.float32(v["kd"]),
+        motor_strength=jnp.full(NUM_JOINTS, v["motor_strength"], jnp.float32),
+        motor_friction=jnp.full(NUM_JOINTS, v["motor_friction"], jnp.float32),
+        friction=jnp.float32(v["friction"]),
+        mass_scale=jnp.full(num_bodies, v["mass_scale"], jnp.float32),
+        inertia_scale=jnp.full(num_bodies, v["inertia_scale"], jnp.float32),
+        latency_substeps=jnp.int32(round(v["latency"] / robot.sim_dt)),
+        latency_frames=jnp.int32(round(v["latency"] / robot.ctrl_dt)),
     )  # fmt: skip
 
 
