@@ -352,12 +352,33 @@ def pooled_curves(curves: list[tuple[np.ndarray, np.ndarray]], setting: Path) ->
     return common, np.concatenate([v[np.isin(s, common)] for s, v in curves], axis=1)
 
 
-def plot_curves(curves: dict[str, tuple[np.ndarray, np.ndarray]], path: Path, ylabel: str, title: str) -> None:
+def pyplot():
+    """matplotlib.pyplot drawing off-screen (Agg), imported when a plot is asked for: the tables need none."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def save_figure(fig, path: Path) -> None:
+    """`fig` to `path` (PNG at 110 dpi, the size every table's chart is committed at), then closed."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    pyplot().close(fig)
+
+
+def runs_folder(text: str) -> Path:
+    """A folder of run folders, or the one line saying it is not one."""
+    runs = Path(text)
+    if not runs.is_dir():
+        fail(f"{runs} is not a folder of runs")
+    return runs
+
+
+def plot_curves(curves: dict[str, tuple[np.ndarray, np.ndarray]], path: Path, ylabel: str, title: str) -> None:
+    plt = pyplot()
     # Past 10 curves the default colour cycle repeats: two runs would share a colour.
     colours = plt.cm.tab10.colors if len(curves) <= 10 else plt.cm.tab20.colors
     fig, ax = plt.subplots(figsize=(7, 4.2) if len(curves) <= 6 else (9.5, 4.6))
@@ -374,9 +395,7 @@ def plot_curves(curves: dict[str, tuple[np.ndarray, np.ndarray]], path: Path, yl
     else:  # beside the axes, not over the curves
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def fmt(ms: dict | tuple | None) -> str:

@@ -21,7 +21,7 @@ import json
 import textwrap
 from pathlib import Path
 
-from common import RESULTS, check_pools, fail, is_run, output_dir, parser, pool_spec, write_table
+from common import RESULTS, check_pools, fail, is_run, output_dir, parser, pool_spec, pyplot, runs_folder, save_figure, write_table
 
 HEADER = ["run", "seeds x episodes", "Return", "Collision Times", "Distance Moved (m)", "spheres", "fall rate",
           "episode length", "file"]  # fmt: skip
@@ -95,11 +95,7 @@ def row(label: str, s: dict, seeds: int, episodes: int, file: str) -> list:
 def plot_distances(distances: list[tuple[str, dict, int]], path: Path, title: str) -> None:
     """Horizontal bars of distance moved per row, in table order, +/- the row's std; rows over
     several seeds are dark, with their spread over the seed means."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 0.45 * len(distances) + 1.4))
     y = list(range(len(distances)))[::-1]  # first row on top, as in the table
     for yi, (_, d, seeds) in zip(y, distances):
@@ -111,9 +107,7 @@ def plot_distances(distances: list[tuple[str, dict, int]], path: Path, title: st
     ax.set_xlabel("distance moved (m)\n+/- std over episodes (grey), over seed means (blue)")
     ax.set_title(textwrap.fill(title, 70), fontsize=10)  # a pooled name of several files is long
     ax.grid(axis="x", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def main(argv=None) -> Path:
@@ -124,9 +118,7 @@ def main(argv=None) -> Path:
     p.add_argument("--name", default=None, help="table file name (default: the first --eval name)")
     p.add_argument("--plot", action="store_true", help="also <name>.png: each row's distance as a bar, +/- its std")
     args = p.parse_args(argv)
-    runs = Path(args.runs)
-    if not runs.is_dir():
-        fail(f"{runs} is not a folder of runs")
+    runs = runs_folder(args.runs)
     names = [n for n in args.eval.split(",") if n]
     if not names:
         fail(f"--eval {args.eval!r} names no evaluation")
