@@ -109,7 +109,8 @@ def main(argv=None) -> Path:
         evaluations = [e for _, e in got]
         check_alike(run, labels, evaluations)
         for label, e in zip(labels, evaluations):
-            described.setdefault(label, randomisation(e))
+            if described.setdefault(label, randomisation(e)) != randomisation(e):
+                fail(f"{run.name}: condition {label} randomised {randomisation(e)}, other runs {described[label]}")
         table.append((run.name, [distance(run, label, e) for label, e in zip(labels, evaluations)]))
     if not table:
         fail(f"{runs}: no run has the files of every condition ({', '.join(labels)})")

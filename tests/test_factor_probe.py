@@ -111,3 +111,14 @@ def test_bad_input_is_refused_before_anything_is_written(tmp_path, capsys, argv,
         factor_probe.main([str(tmp_path), *argv, "--name", "t", "--out", str(tmp_path / "t")])
     assert named in capsys.readouterr().err
     assert not (tmp_path / "t").exists()
+
+
+def test_a_condition_must_randomise_the_same_factors_in_every_run(tmp_path, capsys):
+    for name, only in (("a", ["latency"]), ("b", ["kp", "kd"])):
+        run = make_run(tmp_path, name)
+        write_evaluation(run, "nom", [1.0, 2.0], 1234)
+        write_evaluation(run, "probe", [1.0, 2.0], 1234, only)
+    with pytest.raises(SystemExit):
+        factor_probe.main([str(tmp_path), "--condition", "n=nom", "--condition", "p=probe", "--name", "t", "--out", str(tmp_path / "t")])
+    assert "b: condition p randomised kp,kd, other runs latency" in capsys.readouterr().err
+    assert not (tmp_path / "t").exists()
