@@ -22,9 +22,10 @@ import math
 from pathlib import Path
 
 from common import fail, is_run, output_dir, parser, pyplot, runs_folder, save_figure, write_table
-from results_table import BEFORE_FIELD, SAME_EVALUATION, load_evaluation
+from results_table import SAME_EVALUATION, first_difference, load_evaluation
 
-RANDOMISATION_FIELDS = ("randomize", "randomize_only")  # what the conditions are meant to differ in
+# Everything but the randomisation (what the conditions are meant to differ in) must match.
+ALIKE = tuple(k for k in SAME_EVALUATION if k not in ("randomize", "randomize_only"))
 
 
 def condition_spec(text: str) -> tuple[str, list[list[str]]]:
@@ -46,16 +47,10 @@ def distance(run: Path, label: str, evaluation: dict) -> tuple[float, float]:
 
 def check_alike(run: Path, labels: list[str], evaluations: list[dict]) -> None:
     """Every condition evaluated as the baseline was, but for the randomisation."""
-    base = evaluations[0]
     for label, e in zip(labels[1:], evaluations[1:]):
-        for k in SAME_EVALUATION:
-            if k in RANDOMISATION_FIELDS:
-                continue
-            a, b = (x.get(k, BEFORE_FIELD.get(k)) for x in (base, e))
-            if k == "eval_seed":  # a pooled evaluation lists its layouts' seeds
-                a, b = sorted(a if isinstance(a, list) else [a]), sorted(b if isinstance(b, list) else [b])
-            if a != b:
-                fail(f"{run.name}: conditions {labels[0]} and {label} were evaluated differently ({k}={a!r} vs {b!r})")
+        if differ := first_difference(evaluations[0], e, ALIKE):
+            k, a, b = differ
+            fail(f"{run.name}: conditions {labels[0]} and {label} were evaluated differently ({k}={a!r} vs {b!r})")
 
 
 def randomisation(evaluation: dict) -> str:

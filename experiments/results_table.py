@@ -40,6 +40,22 @@ def read_evaluation(path: Path) -> dict:
         fail(f"{path}: not an evaluation JSON ({e})")
 
 
+def evaluation_field(e: dict, k: str):
+    """Evaluation `e`'s field `k`: as BEFORE_FIELD when the file predates it; a pooled evaluation's
+    layouts' seeds (a list) sorted, so the same layouts compare equal in any order."""
+    v = e.get(k, BEFORE_FIELD.get(k))
+    return sorted(v) if k == "eval_seed" and isinstance(v, list) else v
+
+
+def first_difference(a: dict, b: dict, fields) -> tuple[str, object, object] | None:
+    """(field, a's value, b's value) for the first of `fields` in which evaluations a and b differ, or None."""
+    for k in fields:
+        va, vb = evaluation_field(a, k), evaluation_field(b, k)
+        if va != vb:
+            return k, va, vb
+    return None
+
+
 def load_evaluation(run: Path, choices: list[list[str]]) -> tuple[str, dict] | None:
     """(file name, evaluation) of the first choice `run` has, or None. A choice [A, B, ...] (the
     --eval name A+B+...) is the episodes of eval_A.json, eval_B.json, ... pooled."""
@@ -54,11 +70,11 @@ def load_evaluation(run: Path, choices: list[list[str]]) -> tuple[str, dict] | N
 def pool_layouts(run: Path, paths: list[Path], parts: list[dict]) -> dict:
     """One evaluation over the episodes of `parts`: the same policy evaluated alike on other layouts."""
     seeds = {}
+    alike = [k for k in (*SAME_EVALUATION, "seeds") if k not in ("episodes", "eval_seed")]
     for path, e in zip(paths, parts):
-        for k in (*SAME_EVALUATION, "seeds"):
-            if k not in ("episodes", "eval_seed") and e.get(k, BEFORE_FIELD.get(k)) != parts[0].get(k, BEFORE_FIELD.get(k)):
-                fail(f"{run}: {paths[0].name} and {path.name} were evaluated differently ({k}); only the layouts' seed may differ")
-        seed = e.get("eval_seed", BEFORE_FIELD["eval_seed"])
+        if differ := first_difference(parts[0], e, alike):
+            fail(f"{run}: {paths[0].name} and {path.name} were evaluated differently ({differ[0]}); only the layouts' seed may differ")
+        seed = evaluation_field(e, "eval_seed")
         if seed in seeds:
             fail(f"{run}: {seeds[seed]} and {path.name} share the layouts' seed {seed}, so their episodes would count twice")
         seeds[seed] = path.name
@@ -152,10 +168,9 @@ def main(argv=None) -> Path:
                 fail(f"--pool {label}: {m} has none of eval_{{{','.join(names)}}}.json")
         first, *rest = members
         for m in rest:
-            for k in SAME_EVALUATION:
-                a, b = (got[x][1].get(k, BEFORE_FIELD.get(k)) for x in (first, m))
-                if a != b:
-                    fail(f"--pool {label}: {first} and {m} were evaluated differently ({k}={a!r} vs {b!r})")
+            if differ := first_difference(got[first][1], got[m][1], SAME_EVALUATION):
+                k, a, b = differ
+                fail(f"--pool {label}: {first} and {m} were evaluated differently ({k}={a!r} vs {b!r})")
         per_seed = [s for m in members for s in got[m][1]["per_seed"]]
         add_row(f"**{label}**", per_seed, got[first][1]["episodes"], " + ".join(got[m][0] for m in members))
     if not rows:

@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 import numpy as np
-from common import RESULTS, fail, output_dir, parser, positive_int
+from common import RESULTS, fail, output_dir, parser, positive_int, pyplot
 
 
 def main(argv=None) -> Path:
@@ -27,10 +27,8 @@ def main(argv=None) -> Path:
 
     import jax
     import jax.numpy as jnp
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from mjx_quad.checkpoint import CONFIG_FILE, CheckpointError, load_policy, read_config
     from mjx_quad.envs import make_env
