@@ -95,7 +95,7 @@ def main(argv=None) -> Path:
     out = output_dir(args.out, runs)
 
     found = [d for d in sorted(runs.iterdir()) if d.is_dir() and is_run(d)]
-    table, missing, described = [], [], {}
+    table, missing, described, scenes = [], [], {}, set()
     for run in found:
         got = [load_evaluation(run, choice) for _, choice in args.condition]
         if any(g is None for g in got):
@@ -103,6 +103,7 @@ def main(argv=None) -> Path:
             continue
         evaluations = [e for _, e in got]
         check_alike(run, labels, evaluations)
+        scenes.add(evaluations[0]["env"])
         for label, e in zip(labels, evaluations):
             if described.setdefault(label, randomisation(e)) != randomisation(e):
                 fail(f"{run.name}: condition {label} randomised {randomisation(e)}, other runs {described[label]}")
@@ -123,7 +124,7 @@ def main(argv=None) -> Path:
     write_table(out, args.name, header, rows)
     print("randomised: " + "; ".join(f"{label}: {described[label]}" for label in labels))
     if args.plot:
-        plot(table, labels, out / f"{args.name}.png", f"{runs.name}: distance under each condition")
+        plot(table, labels, out / f"{args.name}.png", f"{runs.name} on {', '.join(sorted(scenes))}: distance under each condition")
     if missing:
         print(f"(not every condition's files in: {', '.join(missing)})")
     return out
