@@ -369,6 +369,17 @@ def save_figure(fig, path: Path) -> None:
     pyplot().close(fig)
 
 
+def is_plain_name(name: str) -> bool:
+    """A table or evaluation name that stays a file in its folder: not empty, no '/', no leading '.'."""
+    return bool(name) and "/" not in name and not name.startswith(".")
+
+
+def check_plain_name(flag: str, name: str) -> None:
+    """The one line refusing `flag`'s value when it is not a plain file name."""
+    if not is_plain_name(name):
+        fail(f"{flag} {name!r}: a plain file name is expected (no '/' or leading '.'); --out DIR picks the folder")
+
+
 def runs_folder(text: str) -> Path:
     """A folder of run folders, or the one line saying it is not one."""
     runs = Path(text)

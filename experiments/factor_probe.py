@@ -21,7 +21,7 @@ import argparse
 import math
 from pathlib import Path
 
-from common import fail, is_run, output_dir, parser, pyplot, runs_folder, save_figure, write_table
+from common import check_plain_name, fail, is_plain_name, is_run, output_dir, parser, pyplot, runs_folder, save_figure, write_table
 from results_table import SAME_EVALUATION, first_difference, load_evaluation
 
 # Everything but the randomisation (what the conditions are meant to differ in) must match.
@@ -32,7 +32,7 @@ def condition_spec(text: str) -> tuple[str, list[list[str]]]:
     """'LABEL=A+B' -> ('LABEL', [['A', 'B']]), the choice results_table.load_evaluation reads."""
     label, sep, name = text.partition("=")
     parts = name.split("+")
-    if not sep or not label or not all(parts) or any("/" in p or p.startswith(".") for p in parts):
+    if not sep or not label or not all(is_plain_name(p) for p in parts):
         raise argparse.ArgumentTypeError(f"{text!r}: expected LABEL=EVAL, EVAL plain eval_<NAME>.json names joined by '+'")
     return label, [parts]
 
@@ -90,8 +90,7 @@ def main(argv=None) -> Path:
     labels = [label for label, _ in args.condition]
     if len(labels) < 2 or len(set(labels)) < len(labels):
         fail(f"--condition labels {labels}: need two or more, each once (the first is the baseline)")
-    if not args.name or "/" in args.name or args.name.startswith("."):
-        fail(f"--name {args.name!r}: a plain file name is expected (no '/' or leading '.'); --out DIR picks the folder")
+    check_plain_name("--name", args.name)
     out = output_dir(args.out, runs)
 
     found = [d for d in sorted(runs.iterdir()) if d.is_dir() and is_run(d)]
@@ -105,8 +104,8 @@ def main(argv=None) -> Path:
         check_alike(run, labels, evaluations)
         scenes.add(evaluations[0]["env"])
         for label, e in zip(labels, evaluations):
-            if described.setdefault(label, randomisation(e)) != randomisation(e):
-                fail(f"{run.name}: condition {label} randomised {randomisation(e)}, other runs {described[label]}")
+            if described.setdefault(label, factors := randomisation(e)) != factors:
+                fail(f"{run.name}: condition {label} randomised {factors}, other runs {described[label]}")
         table.append((run.name, [distance(run, label, e) for label, e in zip(labels, evaluations)]))
     if not table:
         fail(f"{runs}: no run has the files of every condition ({', '.join(labels)})")

@@ -21,7 +21,20 @@ import json
 import textwrap
 from pathlib import Path
 
-from common import RESULTS, check_pools, fail, is_run, output_dir, parser, pool_spec, pyplot, runs_folder, save_figure, write_table
+from common import (
+    RESULTS,
+    check_plain_name,
+    check_pools,
+    fail,
+    is_run,
+    output_dir,
+    parser,
+    pool_spec,
+    pyplot,
+    runs_folder,
+    save_figure,
+    write_table,
+)
 
 HEADER = ["run", "seeds x episodes", "Return", "Collision Times", "Distance Moved (m)", "spheres", "fall rate",
           "episode length", "file"]  # fmt: skip
@@ -143,8 +156,7 @@ def main(argv=None) -> Path:
     if args.name is not None:
         file_names.append(("--name", args.name))
     for flag, name in file_names:
-        if not name or "/" in name or name.startswith("."):
-            fail(f"{flag} {name!r}: a plain file name is expected (no '/' or leading '.'); --out DIR picks the folder")
+        check_plain_name(flag, name)
     out = output_dir(args.out, RESULTS / "tables") if args.out else runs
     found = {d.name: d for d in sorted(runs.iterdir()) if d.is_dir() and is_run(d)}
     check_pools(args.pool, runs, found)  # before anything is read or written
