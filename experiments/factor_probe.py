@@ -63,7 +63,7 @@ def plot(rows: list[tuple[str, list[tuple[float, float]]]], labels: list[str], p
     plt = pyplot()
     k = len(labels)
     height = 0.8 / k
-    fig, ax = plt.subplots(figsize=(8, 0.25 * k * len(rows) + 1.6))
+    fig, ax = plt.subplots(figsize=(9.5, 0.25 * k * len(rows) + 1.6))
     for i, (_, stats) in enumerate(rows):
         y0 = len(rows) - 1 - i  # first row on top
         for j, (mean, se) in enumerate(stats):
@@ -74,7 +74,7 @@ def plot(rows: list[tuple[str, list[tuple[float, float]]]], labels: list[str], p
     ax.set_xlabel("distance moved (m), +/- one standard error over episodes")
     ax.set_title(title, fontsize=10)
     ax.grid(axis="x", alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # outside: never over a bar
     save_figure(fig, path)
 
 
