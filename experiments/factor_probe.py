@@ -7,6 +7,10 @@ two sets of episodes counted as independent). A table, and with --plot a chart.
         --condition nominal=thin_cpu+thin_cpu_layouts1+thin_cpu_layouts2 \\
         --condition latency=thin_lat_cpu+thin_lat_cpu_layouts1+thin_lat_cpu_layouts2
 
+--interaction A,B,AB (labels of conditions) adds how far the pair falls from the sum of its two
+changes: (AB - baseline) - (A - baseline) - (B - baseline), with its standard error (the four sets of
+episodes counted as independent). AB must randomise exactly the factors of A and B together.
+
 Each --condition is LABEL=EVAL, EVAL a name as results_table's --eval takes it (A+B pools the
 episodes of eval_A.json and eval_B.json); the first is the baseline. A run gets a row only with
 every condition's files (the rest are listed). Each condition must have been evaluated as the
@@ -53,6 +57,36 @@ def check_alike(run: Path, labels: list[str], evaluations: list[dict]) -> None:
             fail(f"{run.name}: conditions {labels[0]} and {label} were evaluated differently ({k}={a!r} vs {b!r})")
 
 
+def interaction_spec(text: str) -> tuple[str, str, str]:
+    """'A,B,AB' -> ('A', 'B', 'AB'): condition labels, the pair last."""
+    parts = text.split(",")
+    if len(parts) != 3 or not all(parts):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected A,B,AB, three condition labels (the pair last)")
+    return parts[0], parts[1], parts[2]
+
+
+def check_interaction_labels(interactions: list[tuple[str, str, str]], labels: list[str]) -> None:
+    """Each label an --interaction names is a condition after the baseline."""
+    for a, b, ab in interactions:
+        for label in (a, b, ab):
+            if label not in labels[1:]:
+                fail(f"--interaction {a},{b},{ab}: {label!r} is not a condition after the baseline ({', '.join(labels[1:])})")
+
+
+def check_interaction_factors(interactions: list[tuple[str, str, str]], described: dict[str, str]) -> None:
+    """AB randomises exactly A's and B's factors, and A and B share none."""
+    for a, b, ab in interactions:
+        fa, fb, fab = (None if described[x] in ("off", "all factors") else set(described[x].split(",")) for x in (a, b, ab))
+        if fa is None or fb is None or fa & fb or fa | fb != fab:
+            fail(f"--interaction {a},{b},{ab}: {ab} randomised {described[ab]}, not {described[a]} and {described[b]} together")
+
+
+def interaction(stats: dict[str, tuple[float, float]], baseline: str, a: str, b: str, ab: str) -> tuple[float, float]:
+    """(AB - A - B + baseline, its standard error) in metres."""
+    mean = stats[ab][0] - stats[a][0] - stats[b][0] + stats[baseline][0]
+    return mean, math.sqrt(sum(stats[x][1] ** 2 for x in (ab, a, b, baseline)))
+
+
 def randomisation(evaluation: dict) -> str:
     only = evaluation.get("randomize_only")
     return ",".join(only) if only else ("all factors" if evaluation.get("randomize") else "off")
@@ -83,6 +117,8 @@ def main(argv=None) -> Path:
     p.add_argument("runs", help="folder of run folders (config.json, summary.json, eval_*.json)")
     p.add_argument("--condition", type=condition_spec, action="append", required=True,
                    help="LABEL=EVAL, repeated; the first is the baseline")  # fmt: skip
+    p.add_argument("--interaction", type=interaction_spec, action="append", default=[],
+                   help="A,B,AB: condition labels; adds AB's change less A's and B's")  # fmt: skip
     p.add_argument("--name", required=True, help="table file name")
     p.add_argument("--plot", action="store_true", help="also <name>.png: the distances as grouped bars")
     args = p.parse_args(argv)
@@ -90,6 +126,7 @@ def main(argv=None) -> Path:
     labels = [label for label, _ in args.condition]
     if len(labels) < 2 or len(set(labels)) < len(labels):
         fail(f"--condition labels {labels}: need two or more, each once (the first is the baseline)")
+    check_interaction_labels(args.interaction, labels)
     check_plain_name("--name", args.name)
     out = output_dir(args.out, runs)
 
@@ -109,16 +146,22 @@ def main(argv=None) -> Path:
         table.append((run.name, [distance(run, label, e) for label, e in zip(labels, evaluations)]))
     if not table:
         fail(f"{runs}: no run has the files of every condition ({', '.join(labels)})")
+    check_interaction_factors(args.interaction, described)
     table.sort(key=lambda r: -r[1][0][0])  # by the baseline's distance, longest first
 
     header = ["run", f"{labels[0]}: m (s.e.)"]
     for label in labels[1:]:
         header += [f"{label}: m (s.e.)", f"{label}: change (in s.e.)"]
+    header += [f"{a} x {b}: m (in s.e.)" for a, b, _ in args.interaction]
     rows = []
     for run, stats in table:
         (m0, s0), cells = stats[0], [run, f"{stats[0][0]:.2f} ({stats[0][1]:.2f})"]
         for m, s in stats[1:]:
             cells += [f"{m:.2f} ({s:.2f})", f"{m - m0:+.2f} ({(m - m0) / math.hypot(s, s0):+.1f})"]
+        by_label = dict(zip(labels, stats))
+        for a, b, ab in args.interaction:
+            m, s = interaction(by_label, labels[0], a, b, ab)
+            cells.append(f"{m:+.2f} ({m / s:+.1f})")
         rows.append(cells)
     write_table(out, args.name, header, rows)
     print("randomised: " + "; ".join(f"{label}: {described[label]}" for label in labels))

@@ -122,3 +122,40 @@ def test_a_condition_must_randomise_the_same_factors_in_every_run(tmp_path, caps
         factor_probe.main([str(tmp_path), "--condition", "n=nom", "--condition", "p=probe", "--name", "t", "--out", str(tmp_path / "t")])
     assert "b: condition p randomised kp,kd, other runs latency" in capsys.readouterr().err
     assert not (tmp_path / "t").exists()
+
+
+def test_an_interaction_is_the_pairs_change_less_its_two_parts_in_pooled_standard_errors(tmp_path):
+    rng = np.random.default_rng(1)
+    run = make_run(tmp_path, "a")
+    raw = {}
+    for name, only, mean in (("nom", None, 9.0), ("lat", ["latency"], 12.0), ("pd", ["kp", "kd"], 10.0),
+                             ("lat_pd", ["latency", "kp", "kd"], 8.0)):  # fmt: skip
+        raw[name] = rng.normal(mean, 3.0, 24)
+        write_evaluation(run, name, raw[name], 1234, only)
+    conditions = ["--condition", "nominal=nom", "--condition", "latency=lat", "--condition", "PD=pd", "--condition", "both=lat_pd"]
+    out = factor_probe.main([str(tmp_path), *conditions, "--interaction", "latency,PD,both", "--name", "t", "--out", str(tmp_path / "t")])
+    means = {k: v.mean() for k, v in raw.items()}
+    ses = {k: v.std() / math.sqrt(len(v)) for k, v in raw.items()}
+    by_hand = means["lat_pd"] - means["lat"] - means["pd"] + means["nom"]
+    se = math.sqrt(sum(s * s for s in ses.values()))
+    assert abs(by_hand - (8.0 - 12.0 - 10.0 + 9.0)) < 3.0  # the drawn means, give or take the noise
+    assert table_rows(out, "t")["a"][-1] == f"{by_hand:+.2f} ({by_hand / se:+.1f})"
+    assert (out / "t.csv").read_text().splitlines()[0].endswith(",latency x PD: m (in s.e.)")
+
+
+@pytest.mark.parametrize("interaction, pair_factors, named", [
+    ("latency,PD,both", ["latency", "kp"], "both randomised latency,kp, not latency and kp,kd together"),
+    ("latency,PD,nominal", ["latency", "kp", "kd"], "'nominal' is not a condition after the baseline (latency, PD, both)"),
+    ("latency,PD,nope", ["latency", "kp", "kd"], "'nope' is not a condition after the baseline"),
+    ("latency,PD", ["latency", "kp", "kd"], "expected A,B,AB"),
+])  # fmt: skip
+def test_a_bad_interaction_is_refused_in_one_line_before_anything_is_written(tmp_path, capsys, interaction, pair_factors, named):
+    run = make_run(tmp_path, "a")
+    for name, only in (("nom", None), ("lat", ["latency"]), ("pd", ["kp", "kd"]), ("lat_pd", pair_factors)):
+        write_evaluation(run, name, [1.0, 3.0], 1234, only)
+    conditions = ["--condition", "nominal=nom", "--condition", "latency=lat", "--condition", "PD=pd", "--condition", "both=lat_pd"]
+    with pytest.raises(SystemExit):
+        factor_probe.main([str(tmp_path), *conditions, "--interaction", interaction, "--name", "t", "--out", str(tmp_path / "t")])
+    err = capsys.readouterr().err.strip()
+    assert named in err.splitlines()[-1], err  # the last line (argparse prints its usage above it)
+    assert not (tmp_path / "t").exists()
