@@ -47,6 +47,8 @@ def table_rows(out: Path, name: str) -> dict[str, list[str]]:
 
 
 CONDITIONS = ["--condition", "nominal=nom+nom1", "--condition", "latency=lat+lat1"]
+# Two single conditions and their pair, for the interaction tests.
+PAIR_CONDITIONS = ["--condition", "nominal=nom", "--condition", "latency=lat", "--condition", "PD=pd", "--condition", "both=lat_pd"]
 
 
 def test_changes_are_in_standard_errors_of_the_pooled_episodes(tmp_path):
@@ -132,8 +134,8 @@ def test_an_interaction_is_the_pairs_change_less_its_two_parts_in_pooled_standar
                              ("lat_pd", ["latency", "kp", "kd"], 8.0)):  # fmt: skip
         raw[name] = rng.normal(mean, 3.0, 24)
         write_evaluation(run, name, raw[name], 1234, only)
-    conditions = ["--condition", "nominal=nom", "--condition", "latency=lat", "--condition", "PD=pd", "--condition", "both=lat_pd"]
-    out = factor_probe.main([str(tmp_path), *conditions, "--interaction", "latency,PD,both", "--name", "t", "--out", str(tmp_path / "t")])
+    argv = [str(tmp_path), *PAIR_CONDITIONS, "--interaction", "latency,PD,both", "--name", "t", "--out", str(tmp_path / "t")]
+    out = factor_probe.main(argv)
     means = {k: v.mean() for k, v in raw.items()}
     ses = {k: v.std() / math.sqrt(len(v)) for k, v in raw.items()}
     by_hand = means["lat_pd"] - means["lat"] - means["pd"] + means["nom"]
@@ -153,9 +155,8 @@ def test_a_bad_interaction_is_refused_in_one_line_before_anything_is_written(tmp
     run = make_run(tmp_path, "a")
     for name, only in (("nom", None), ("lat", ["latency"]), ("pd", ["kp", "kd"]), ("lat_pd", pair_factors)):
         write_evaluation(run, name, [1.0, 3.0], 1234, only)
-    conditions = ["--condition", "nominal=nom", "--condition", "latency=lat", "--condition", "PD=pd", "--condition", "both=lat_pd"]
     with pytest.raises(SystemExit):
-        factor_probe.main([str(tmp_path), *conditions, "--interaction", interaction, "--name", "t", "--out", str(tmp_path / "t")])
+        factor_probe.main([str(tmp_path), *PAIR_CONDITIONS, "--interaction", interaction, "--name", "t", "--out", str(tmp_path / "t")])
     err = capsys.readouterr().err.strip()
     assert named in err.splitlines()[-1], err  # the last line (argparse prints its usage above it)
     assert not (tmp_path / "t").exists()
