@@ -26,15 +26,18 @@
 #     carry runs/base_src too (see below).
 #  BENCH=pair replaces step 1: the fastest configuration at 4,096 x 4 and at 2,048 x 8, headline
 #     figures only (~200 s), once per machine (runs/g16/pair.done): the 100k target on this card.
+#  BENCH=frames replaces step 1: the fused paper setting at 4, 8 and 16 stacked depth frames,
+#     headline figures only (~260 s), once per machine (runs/g16/frames.done): experiment 3's cost.
 #     Every run is exported to $OUT/NAME.tar.gz when its call ends (finished or not).
 #   run: BENCH=pair QUEUE="paper_s1 paper_s2" EVAL="thin rugged sphere flat" TOTAL=585 bash
 #        experiments/gpu/session16.sh (an H100; on an H200: SKIP_BENCH=1, the target names an H100)
 #   short budget: BENCH=pair QUEUE=none TOTAL=260 (4,096 x 4 and 2,048 x 8 only; TOTAL=170: 4,096 x 4)
+#   experiment 3's cost: BENCH=frames QUEUE=none TOTAL=330 (done in session 46, one H100)
 #   (levers, done in session 29: BENCH=levers LEVERS_FAST=1 QUEUE=none TOTAL=330, before / after / 4,096 x 4)
 #   EVAL="thin rugged sphere flat": evaluate each finished run on these scenes too (see eval_finished)
 #   carry: [".whl"] (plus "runs/base_src" for BENCH=levers, "runs/carry" to resume an exported run)
 MODE=${BENCH:-bench}  # the step-1 benches; each runs once per machine (runs/g16/MODE.done)
-case $MODE in bench|levers|pair) ;; *) echo "error: unknown BENCH '$BENCH'; valid: levers, pair (or unset)"; exit 2 ;; esac
+case $MODE in bench|levers|pair|frames) ;; *) echo "error: unknown BENCH '$BENCH'; valid: levers, pair, frames (or unset)"; exit 2 ;; esac
 source experiments/gpu/setup.sh
 export XLA_FLAGS="--xla_gpu_experimental_enable_fusion_autotuner=false"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/gpu.txt
@@ -75,6 +78,11 @@ for line in sys.stdin:
   # 4,096 x 4 first: it is the figure the 100k target needs; 2,048 x 8 follows if time is left.
   BT $FAST
   BT $BEST
+  ;;
+ frames)
+  # Experiment 3's cost: the paper setting (fused) with 4, 8 and 16 stacked depth frames, in one
+  # call so the three compare (~80 s each: TOTAL=330).
+  for frames in 4 8 16; do BT model.fused_actor_critic=True env.depth.frames=$frames; done
   ;;
  bench)
   BT model.fused_actor_critic=True
