@@ -24,10 +24,10 @@
 #  BENCH=levers replaces step 1: the fastest configuration with its time breakdown before and after
 #     the parallel dart throwing, then 4,096 envs x 4 steps, once per machine (runs/g16/levers.done);
 #     carry runs/base_src too (see below).
-#  BENCH=pair replaces step 1: the fastest configuration at 4,096 x 4 and at 2,048 x 8, headline
-#     figures only (~200 s), once per machine (runs/g16/pair.done): the 100k target on this card.
 #  BENCH=frames replaces step 1: the fused paper setting at 4, 8 and 16 stacked depth frames,
 #     headline figures only (~260 s), once per machine (runs/g16/frames.done): experiment 3's cost.
+#  BENCH=pair replaces step 1: the fastest configuration at 4,096 x 4 and at 2,048 x 8, headline
+#     figures only (~200 s), once per machine (runs/g16/pair.done): the 100k target on this card.
 #     Every run is exported to $OUT/NAME.tar.gz when its call ends (finished or not).
 #   run: BENCH=pair QUEUE="paper_s1 paper_s2" EVAL="thin rugged sphere flat" TOTAL=585 bash
 #        experiments/gpu/session16.sh (an H100; on an H200: SKIP_BENCH=1, the target names an H100)
