@@ -6,8 +6,10 @@ A run directory holds `config.json` (the resolved RunConfig) and `checkpoints/<s
   learner  the rest of the state but the environments and the parameters (those are in policy):
            what `export` keeps beside policy, so `--resume` on an unpacked export continues the
            optimisation on another machine, with freshly reset environments;
-  policy   parameters and observation statistics alone, what inference needs;
-  meta     format tag, backbone, env, step: how a foreign or mismatched checkpoint is recognised.
+  policy   parameters and observation statistics alone, what inference needs (in an actor-only
+           export, `export --actor-only`, the actor's parameters without the value network's);
+  meta     format tag, backbone, env, step (and "critic": False in an actor-only export): how a
+           foreign or mismatched checkpoint is recognised.
 Orbax writes each step into a temporary directory and renames it when complete, so a run killed
 mid-write leaves the previous checkpoint as the latest one.
 """
@@ -181,23 +183,20 @@ class LoadedPolicy(NamedTuple):
     initial_carry: Any = None  # temporal policies: batch -> recurrent state; None otherwise
 
 
-def load_policy(path: str | Path, seed_index: int = 0, deterministic: bool = True) -> LoadedPolicy:
-    """A jitted inference function from a run directory or a checkpoint step directory.
-
-    `act(obs)` takes {"proprio": (B, 93) raw, "depth": (B, F, H, W)} (plus an rng key as second
-    argument when deterministic=False) and returns actions (B, 12) clipped to [-1, 1].
-    """
+def _restore_policy_item(path: str | Path) -> tuple[dict, RunConfig, dict, Any, dict]:
+    """(the raw config item, its RunConfig, meta, the actor-critic, the policy item with its seed
+    axis: {"params", "obs_mean", "obs_std"}) of the latest (or given) checkpoint step at `path`.
+    An actor-only export (meta "critic": False) holds params["policy"] alone."""
     from mjx_quad.envs.robot import PROPRIO_SIZE
     from mjx_quad.models.policies import make_policy
 
     mngr, step, meta = _open(Path(path))
     try:
-        config = from_dict(RunConfig, mngr.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))["config"])
+        raw_config = mngr.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))["config"]
+        config = from_dict(RunConfig, raw_config)
     except Exception as e:
         raise CheckpointError(f"checkpoint {path} step {step} has no readable config ({type(e).__name__}: {e})") from None
     num_seeds = meta.get("num_seeds", 1)
-    if not 0 <= seed_index < num_seeds:
-        raise CheckpointError(f"seed_index={seed_index} out of range; checkpoint holds {num_seeds} seed(s)")
     d = config.env.depth
     ac = make_policy(config.model, PROPRIO_SIZE, (d.frames, d.height, d.width), 12)
     # Restore onto this process's default device: a checkpoint written on a GPU (or several) then
@@ -205,8 +204,10 @@ def load_policy(path: str | Path, seed_index: int = 0, deterministic: bool = Tru
     device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
     seeded = lambda x: jax.ShapeDtypeStruct((num_seeds, *x.shape), x.dtype, sharding=device)  # noqa: E731
     stats = jax.ShapeDtypeStruct((PROPRIO_SIZE,), jnp.float32)
-    template = {"params": jax.tree.map(seeded, jax.eval_shape(ac.init, jax.random.PRNGKey(0))),
-                "obs_mean": seeded(stats), "obs_std": seeded(stats)}  # fmt: skip
+    params = jax.eval_shape(ac.init, jax.random.PRNGKey(0))
+    if not meta.get("critic", True):
+        params = {"policy": params["policy"]}
+    template = {"params": jax.tree.map(seeded, params), "obs_mean": seeded(stats), "obs_std": seeded(stats)}
     try:
         restored = mngr.restore(step, args=ocp.args.Composite(policy=ocp.args.StandardRestore(template)))
     except Exception as e:
@@ -214,7 +215,20 @@ def load_policy(path: str | Path, seed_index: int = 0, deterministic: bool = Tru
             f"checkpoint {path} step {step}: its policy does not match model {config.model.backbone!r} "
             f"({type(e).__name__}: {str(e)[:200]})"
         ) from None
-    payload = jax.tree.map(lambda x: jnp.asarray(x)[seed_index], restored["policy"])
+    return raw_config, config, {**meta, "step": step}, ac, restored["policy"]
+
+
+def load_policy(path: str | Path, seed_index: int = 0, deterministic: bool = True) -> LoadedPolicy:
+    """A jitted inference function from a run directory or a checkpoint step directory.
+
+    `act(obs)` takes {"proprio": (B, 93) raw, "depth": (B, F, H, W)} (plus an rng key as second
+    argument when deterministic=False) and returns actions (B, 12) clipped to [-1, 1].
+    """
+    _, config, meta, ac, policy_item = _restore_policy_item(path)
+    step, num_seeds = meta["step"], meta.get("num_seeds", 1)
+    if not 0 <= seed_index < num_seeds:
+        raise CheckpointError(f"seed_index={seed_index} out of range; checkpoint holds {num_seeds} seed(s)")
+    payload = jax.tree.map(lambda x: jnp.asarray(x)[seed_index], policy_item)
     params = payload["params"]
     normalizer = {"mean": payload["obs_mean"], "std": payload["obs_std"]}
     clip = config.ppo.obs_clip if config.ppo.normalize_observations else None
@@ -251,26 +265,43 @@ def load_policy(path: str | Path, seed_index: int = 0, deterministic: bool = Tru
 RUN_FILES = (CONFIG_FILE, "metrics.jsonl", "summary.json")
 
 
-def export_policy(path: str | Path, out: str | Path, learner: bool = True) -> Path:
+def export_policy(path: str | Path, out: str | Path, learner: bool = True, critic: bool = True) -> Path:
     """Writes `out` (.tar.gz): a run directory holding `path`'s latest (or given) checkpoint step
     without its environments - the policy, learner, meta and config items - plus the run's config,
     metrics and summary. A few MB instead of the whole training state (~0.5 GB at 2,048 envs).
     Unpacked, it serves `load_policy` and `evaluate`, and `train --resume` continues the run from it
     with fresh environments. learner=False leaves out the learner item (the optimiser state, about
-    twice the policy): the archive then serves evaluation only. Written to a temporary file, then
-    renamed."""
+    twice the policy): the archive then serves evaluation only. critic=False (with learner=False)
+    also drops the value network, which acting never uses: for two-network backbones the archive
+    halves again. Written to a temporary file, then renamed."""
+    import shutil
     import tarfile
+    import tempfile
 
     out = Path(out)
     if not out.name.endswith(".tar.gz"):
         raise CheckpointError(f"export target {str(out)!r} must end in .tar.gz")
     if not out.parent.is_dir():
         raise CheckpointError(f"export target directory {str(out.parent)!r} does not exist")
+    if learner and not critic:
+        raise CheckpointError("an export without the critic cannot keep the learner (its optimiser state is the critic's too)")
     mngr, step, _ = _open(Path(path))
     step_dir = Path(mngr.directory) / str(step)
     run_dir = Path(mngr.directory).parent
     tmp = out.with_name(out.name + ".partial")
+    actor_dir = None
     try:
+        if not critic:  # a fresh step holding the actor's parameters, the normaliser, meta and config
+            raw_config, _, meta, _, policy_item = _restore_policy_item(path)
+            actor_dir = Path(tempfile.mkdtemp(prefix=out.name + ".", dir=out.parent))
+            meta = {k: v for k, v in meta.items() if k != "step"}
+            actor = manager(actor_dir)
+            actor.save(step, args=ocp.args.Composite(
+                policy=ocp.args.StandardSave({**policy_item, "params": {"policy": policy_item["params"]["policy"]}}),
+                meta=ocp.args.JsonSave({**meta, "critic": False}), config=ocp.args.JsonSave(raw_config),
+            ))  # fmt: skip
+            actor.wait_until_finished()
+            step_dir = actor_dir / CHECKPOINT_SUBDIR / str(step)
         with tarfile.open(tmp, "w:gz") as tar:
             for name in RUN_FILES:
                 if (run_dir / name).is_file():
@@ -281,12 +312,15 @@ def export_policy(path: str | Path, out: str | Path, learner: bool = True) -> Pa
         os.replace(tmp, out)
     finally:
         tmp.unlink(missing_ok=True)
+        if actor_dir is not None:
+            shutil.rmtree(actor_dir, ignore_errors=True)
     return out
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python -m mjx_quad.checkpoint export [--policy-only] RUN_DIR OUT.tar.gz`: a run without its
-    environments (and, with --policy-only, without its optimiser state: for evaluation only)."""
+    """`python -m mjx_quad.checkpoint export [--policy-only | --actor-only] RUN_DIR OUT.tar.gz`: a run
+    without its environments (with --policy-only, without its optimiser state: for evaluation only;
+    with --actor-only, without the value network too: the smallest archive that acts)."""
     import argparse
     import sys
 
@@ -294,10 +328,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("command", choices=("export",))
     p.add_argument("checkpoint", help="run directory or checkpoint step directory")
     p.add_argument("out", help="archive to write (.tar.gz); unpack it and pass the folder to evaluate")
-    p.add_argument("--policy-only", action="store_true", help="leave out the learner item: evaluable, not resumable")
+    keep = p.add_mutually_exclusive_group()
+    keep.add_argument("--policy-only", action="store_true", help="leave out the learner item: evaluable, not resumable")
+    keep.add_argument("--actor-only", action="store_true",
+                      help="leave out the learner and the value network: evaluable, not resumable, smallest")  # fmt: skip
     args = p.parse_args(argv)
     try:
-        out = export_policy(args.checkpoint, args.out, learner=not args.policy_only)
+        out = export_policy(args.checkpoint, args.out, learner=not (args.policy_only or args.actor_only),
+                            critic=not args.actor_only)  # fmt: skip
     except CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -282,3 +282,31 @@ def test_a_policy_only_export_leaves_out_the_learner_and_loads(finished_run, tmp
     for a, b in zip(jax.tree.leaves((original.params, original.normalizer)), jax.tree.leaves((copy.params, copy.normalizer))):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     # Resuming it is refused ("holds a policy only"): test_an_exported_run_resumes_... covers that.
+
+
+def test_an_actor_only_export_drops_the_value_network_and_acts_the_same(finished_run, tmp_path, capsys):
+    import tarfile
+
+    assert checkpoint.main(["export", "--actor-only", str(finished_run), str(tmp_path / "actor.tar.gz")]) == 0
+    policy_only = checkpoint.export_policy(finished_run, tmp_path / "policy.tar.gz", learner=False)
+    with tarfile.open(tmp_path / "actor.tar.gz") as tar:
+        assert not any("/learner" in n or "/state" in n for n in tar.getnames())
+        tar.extractall(tmp_path / "copy", **({"filter": "data"} if hasattr(tarfile, "data_filter") else {}))
+    assert (tmp_path / "actor.tar.gz").stat().st_size < policy_only.stat().st_size
+    original, copy = checkpoint.load_policy(finished_run), checkpoint.load_policy(tmp_path / "copy")
+    assert copy.step == original.step and set(copy.params) == {"policy"} and "value" in original.params
+    for a, b in zip(jax.tree.leaves((original.params["policy"], original.normalizer)),
+                    jax.tree.leaves((copy.params["policy"], copy.normalizer))):  # fmt: skip
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    d = original.config.env.depth
+    obs = {"proprio": np.random.default_rng(1).normal(size=(4, 93)).astype(np.float32),
+           "depth": np.zeros((4, d.frames, d.height, d.width), np.float32)}  # fmt: skip
+    np.testing.assert_array_equal(np.asarray(original.act(obs)), np.asarray(copy.act(obs)))
+    with pytest.raises(checkpoint.CheckpointError, match="holds a policy only"):  # evaluable, not resumable
+        checkpoint.restore_state(tmp_path / "copy", None, original.config)
+    with pytest.raises(checkpoint.CheckpointError, match="cannot keep the learner"):
+        checkpoint.export_policy(finished_run, tmp_path / "bad.tar.gz", critic=False)
+    # Nothing half-written beside the archives: the temporary actor checkpoint is gone.
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["actor.tar.gz", "copy", "policy.tar.gz"]
+    # A second export of the export (already without its critic) is the same policy again.
+    assert checkpoint.main(["export", "--actor-only", str(tmp_path / "copy"), str(tmp_path / "again.tar.gz")]) == 0
