@@ -67,4 +67,6 @@ def test_the_seed_entries_continue_after_seed_0_each_seed_once():
     for c in paper:  # the seed-0 paper setting: two networks, float32, thin with its walls
         assert not c.model.shared_trunk and c.model.compute_dtype == "float32" and c.env.scene.wall_y > 0
     assert [resolved(e).env.depth.frames for e in ("paper_s1", "frames8", "frames16")] == [4, 8, 16]
+    frames8_seeds = [resolved(e) for e in ("frames8", "frames8_s1", "frames8_s2")]  # one setting, seeds 0-2
+    assert [(c.train.seed, c.env.depth.frames) for c in frames8_seeds] == [(0, 8), (1, 8), (2, 8)]
     assert resolved("emptystart").env.curriculum.start_density == 0.0 < resolved("paper_s1").env.curriculum.start_density

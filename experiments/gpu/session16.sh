@@ -19,6 +19,7 @@
 #                    (experiments/common.seed_groups pools them)
 #       frames8      the paper setting (fused) with 8 stacked depth frames (experiment 3, seed 0)
 #       frames16     the same with 16 frames
+#       frames8_s1   8 frames, seed 1 (and frames8_s2, seed 2): seeds beside frames8's seed 0
 #       emptystart   the paper setting (fused) with the curriculum starting from empty layouts
 #                    (env.curriculum.start_density=0; the walls probe's second remedy)
 #  BENCH=levers replaces step 1: the fastest configuration with its time breakdown before and after
@@ -29,8 +30,8 @@
 #  BENCH=pair replaces step 1: the fastest configuration at 4,096 x 4 and at 2,048 x 8, headline
 #     figures only (~200 s), once per machine (runs/g16/pair.done): the 100k target on this card.
 #     Every run is exported to $OUT/NAME.tar.gz when its call ends (finished or not).
-#   run: BENCH=pair QUEUE="paper_s1 paper_s2" EVAL="thin rugged sphere flat" TOTAL=585 bash
-#        experiments/gpu/session16.sh (an H100; on an H200: SKIP_BENCH=1, the target names an H100)
+#   run: SKIP_BENCH=1 QUEUE="emptystart frames16" EVAL="thin rugged sphere flat" TOTAL=585 bash
+#        experiments/gpu/session16.sh, then again on the warm machine (frames16 resumes there)
 #   short budget: BENCH=pair QUEUE=none TOTAL=260 (4,096 x 4 and 2,048 x 8 only; TOTAL=170: 4,096 x 4)
 #   experiment 3's cost: BENCH=frames QUEUE=none TOTAL=330 (done in session 46, one H100)
 #   (levers, done in session 29: BENCH=levers LEVERS_FAST=1 QUEUE=none TOTAL=330, before / after / 4,096 x 4)
@@ -137,8 +138,10 @@ queue() {  # NAME ARGS...
 }
 # QUEUE picks the runs. The default is the unfinished ones: shared, transformer and bf16 finished
 # in sessions 11 and 29, fast, tvision and mvision in session 32, seeds_bf16 and nowalls in session
-# 33, and on a fresh machine with nothing carried, naming them would retrain them.
-for name in ${QUEUE:-paper_s1 paper_s2 frames8 frames16}; do
+# 33, paper_s1, paper_s2 and frames8 in session 47, and on a fresh machine with nothing carried,
+# naming them would retrain them. emptystart fits one call; frames16 (~513 s of training on an
+# H100) does not, so it goes last and finishes in a second call on the warm machine.
+for name in ${QUEUE:-emptystart frames16}; do
   case $name in
     shared) queue shared --model ssd_mamba2 model.shared_trunk=True || break ;;
     transformer) queue transformer --model transformer model.fused_actor_critic=True || break ;;
@@ -159,6 +162,10 @@ for name in ${QUEUE:-paper_s1 paper_s2 frames8 frames16}; do
     # rugged and sphere: EVAL="thin rugged sphere").
     frames8) queue frames8 --model ssd_mamba2 model.fused_actor_critic=True --frames 8 || break ;;
     frames16) queue frames16 --model ssd_mamba2 model.fused_actor_critic=True --frames 16 || break ;;
+    # Seeds 1-2 at 8 frames (session 47: seed 0 walked 20.1 m on thin against 13.3 +/- 1.8 m for
+    # the three 4-frame seeds; one seed cannot show it).
+    frames8_s1) queue frames8_s1 --model ssd_mamba2 model.fused_actor_critic=True --frames 8 --seed 1 || break ;;
+    frames8_s2) queue frames8_s2 --model ssd_mamba2 model.fused_actor_critic=True --frames 8 --seed 2 || break ;;
     # `thin` without its side walls: on `flat` the thin-trained SSD-Mamba2 policies stop or walk
     # backwards, and put the walls back and they walk forward (session 32). Does a policy trained
     # without them walk forward by itself, and still as far on `thin`?
@@ -167,7 +174,7 @@ for name in ${QUEUE:-paper_s1 paper_s2 frames8 frames16}; do
     # on thin): keep the walls, start the curriculum with no pillars (the default starts at 0.2).
     emptystart) queue emptystart --model ssd_mamba2 model.fused_actor_critic=True env.curriculum.start_density=0.0 || break ;;
     none) ;;
-    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer, bf16, fast, tvision, mvision, seeds_bf16, nowalls, paper_s1, paper_s2, frames8, frames16, emptystart, none"; break ;;
+    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer, bf16, fast, tvision, mvision, seeds_bf16, nowalls, paper_s1, paper_s2, frames8, frames16, frames8_s1, frames8_s2, emptystart, none"; break ;;
   esac
 done
 ls -la $OUT; echo "elapsed ${SECONDS}s"
