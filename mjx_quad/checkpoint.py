@@ -183,14 +183,13 @@ class LoadedPolicy(NamedTuple):
     initial_carry: Any = None  # temporal policies: batch -> recurrent state; None otherwise
 
 
-def _restore_policy_item(path: str | Path) -> tuple[dict, RunConfig, dict, Any, dict]:
-    """(the raw config item, its RunConfig, meta, the actor-critic, the policy item with its seed
-    axis: {"params", "obs_mean", "obs_std"}) of the latest (or given) checkpoint step at `path`.
-    An actor-only export (meta "critic": False) holds params["policy"] alone."""
+def _restore_policy_item(mngr: ocp.CheckpointManager, step: int, meta: dict, path) -> tuple[dict, RunConfig, Any, dict]:
+    """(the raw config item, its RunConfig, the actor-critic, the policy item with its seed axis:
+    {"params", "obs_mean", "obs_std"}) of checkpoint `step`, opened by `_open(path)`. An actor-only
+    export (meta "critic": False) holds params["policy"] alone."""
     from mjx_quad.envs.robot import PROPRIO_SIZE
     from mjx_quad.models.policies import make_policy
 
-    mngr, step, meta = _open(Path(path))
     try:
         raw_config = mngr.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))["config"]
         config = from_dict(RunConfig, raw_config)
@@ -215,7 +214,7 @@ def _restore_policy_item(path: str | Path) -> tuple[dict, RunConfig, dict, Any, 
             f"checkpoint {path} step {step}: its policy does not match model {config.model.backbone!r} "
             f"({type(e).__name__}: {str(e)[:200]})"
         ) from None
-    return raw_config, config, {**meta, "step": step}, ac, restored["policy"]
+    return raw_config, config, ac, restored["policy"]
 
 
 def load_policy(path: str | Path, seed_index: int = 0, deterministic: bool = True) -> LoadedPolicy:
@@ -224,10 +223,11 @@ def load_policy(path: str | Path, seed_index: int = 0, deterministic: bool = Tru
     `act(obs)` takes {"proprio": (B, 93) raw, "depth": (B, F, H, W)} (plus an rng key as second
     argument when deterministic=False) and returns actions (B, 12) clipped to [-1, 1].
     """
-    _, config, meta, ac, policy_item = _restore_policy_item(path)
-    step, num_seeds = meta["step"], meta.get("num_seeds", 1)
+    mngr, step, meta = _open(Path(path))
+    num_seeds = meta.get("num_seeds", 1)
     if not 0 <= seed_index < num_seeds:
         raise CheckpointError(f"seed_index={seed_index} out of range; checkpoint holds {num_seeds} seed(s)")
+    _, config, ac, policy_item = _restore_policy_item(mngr, step, meta, path)
     payload = jax.tree.map(lambda x: jnp.asarray(x)[seed_index], policy_item)
     params = payload["params"]
     normalizer = {"mean": payload["obs_mean"], "std": payload["obs_std"]}
@@ -285,16 +285,15 @@ def export_policy(path: str | Path, out: str | Path, learner: bool = True, criti
         raise CheckpointError(f"export target directory {str(out.parent)!r} does not exist")
     if learner and not critic:
         raise CheckpointError("an export without the critic cannot keep the learner (its optimiser state is the critic's too)")
-    mngr, step, _ = _open(Path(path))
+    mngr, step, meta = _open(Path(path))
     step_dir = Path(mngr.directory) / str(step)
     run_dir = Path(mngr.directory).parent
     tmp = out.with_name(out.name + ".partial")
     actor_dir = None
     try:
         if not critic:  # a fresh step holding the actor's parameters, the normaliser, meta and config
-            raw_config, _, meta, _, policy_item = _restore_policy_item(path)
+            raw_config, _, _, policy_item = _restore_policy_item(mngr, step, meta, path)
             actor_dir = Path(tempfile.mkdtemp(prefix=out.name + ".", dir=out.parent))
-            meta = {k: v for k, v in meta.items() if k != "step"}
             actor = manager(actor_dir)
             actor.save(step, args=ocp.args.Composite(
                 policy=ocp.args.StandardSave({**policy_item, "params": {"policy": policy_item["params"]["policy"]}}),

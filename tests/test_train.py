@@ -284,7 +284,7 @@ def test_a_policy_only_export_leaves_out_the_learner_and_loads(finished_run, tmp
     # Resuming it is refused ("holds a policy only"): test_an_exported_run_resumes_... covers that.
 
 
-def test_an_actor_only_export_drops_the_value_network_and_acts_the_same(finished_run, tmp_path, capsys):
+def test_an_actor_only_export_drops_the_value_network_and_acts_the_same(finished_run, tmp_path):
     import tarfile
 
     assert checkpoint.main(["export", "--actor-only", str(finished_run), str(tmp_path / "actor.tar.gz")]) == 0
@@ -308,5 +308,5 @@ def test_an_actor_only_export_drops_the_value_network_and_acts_the_same(finished
         checkpoint.export_policy(finished_run, tmp_path / "bad.tar.gz", critic=False)
     # Nothing half-written beside the archives: the temporary actor checkpoint is gone.
     assert sorted(p.name for p in tmp_path.iterdir()) == ["actor.tar.gz", "copy", "policy.tar.gz"]
-    # A second export of the export (already without its critic) is the same policy again.
+    # The export itself (already without its critic) exports again.
     assert checkpoint.main(["export", "--actor-only", str(tmp_path / "copy"), str(tmp_path / "again.tar.gz")]) == 0
