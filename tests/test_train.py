@@ -121,16 +121,28 @@ def test_resume_after_a_crash_continues_exactly(finished_run, tmp_path, capsys):
     summary = json.loads((crashed / "summary.json").read_text())
     rate_times_seconds = rate * summary["train_s"]
     assert 0.5 * (steps[-1] - steps[-2]) <= rate_times_seconds <= 1.5 * (steps[-1] - steps[-2]) < steps[-1]
-    # summary.json's total covers both calls: the first run's time up to the resumed checkpoint
-    # (read off its own summary, its rate being uniform here: one compiled program, one size) plus
-    # this call's; its overall rate divides the whole run's steps by it.
+    # summary.json's total covers both calls: the first run's time up to the resumed checkpoint,
+    # read off the first run's own log rows (each row: its samples at its call's rate), plus this
+    # call's rows, which add up to this call's training time; the iterations the crash lost count once.
+    # Exact sums and bounds, not a ratio of two timings, so a loaded machine cannot fail it.
     first = json.loads((finished_run / "summary.json").read_text())
-    expected = first["train_s_total"] * steps[-2] / steps[-1] + summary["train_s"]
     assert first["train_s_total"] == pytest.approx(first["train_s"], rel=1e-6)
-    assert summary["train_s_total"] == pytest.approx(expected, rel=0.5)
-    assert summary["train_s_total"] > summary["train_s"]
+
+    def seconds(rows, env_steps_before):
+        samples = np.diff([env_steps_before] + [row["env_steps"] for row in rows])
+        return sum(n / row["env_steps_per_s"] for n, row in zip(samples, rows))
+
+    first_rows = [json.loads(line) for line in (finished_run / "metrics.jsonl").read_text().splitlines()]
+    before_crash = [row for row in first_rows if row["env_steps"] <= steps[-2]]
+    resumed_rows = [json.loads(line) for line in (crashed / "metrics.jsonl").read_text().splitlines()]
+    assert resumed_rows[: len(before_crash)] == before_crash  # the rows before the crash are kept as they were
+    trained_before_s = seconds(before_crash, 0)
+    this_call_s = seconds(resumed_rows[len(before_crash) :], steps[-2])
+    assert 0 < trained_before_s < first["train_s_total"]
+    assert this_call_s == pytest.approx(summary["train_s"], rel=1e-6)
+    assert summary["train_s_total"] == pytest.approx(trained_before_s + this_call_s, rel=1e-9)
     assert summary["env_steps_per_s"] == pytest.approx(summary["env_steps"] / summary["train_s_total"], rel=1e-9)
-    iterations = [json.loads(line)["iteration"] for line in (crashed / "metrics.jsonl").read_text().splitlines()]
+    iterations = [row["iteration"] for row in resumed_rows]
     assert iterations == list(range(1, len(iterations) + 1))  # re-run iterations are logged once
     for a, b in zip(_params(finished_run), _params(crashed)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
