@@ -29,9 +29,9 @@
 #     headline figures only (~260 s), once per machine (runs/g16/frames.done): experiment 3's cost.
 #  BENCH=pair replaces step 1: the fastest configuration at 4,096 x 4 and at 2,048 x 8, headline
 #     figures only (~200 s), once per machine (runs/g16/pair.done): the 100k target on this card.
-#     Every run is exported to $OUT/NAME.tar.gz when its call ends (finished or not).
-#   run: SKIP_BENCH=1 QUEUE="emptystart frames16" EVAL="thin rugged sphere flat" TOTAL=585 bash
-#        experiments/gpu/session16.sh, then again on the warm machine (frames16 resumes there)
+#     Every run is exported when its call ends: $OUT/NAME.tar.gz while unfinished, $OUT/NAME_policy.tar.gz (actor only) once finished.
+#   run: SKIP_BENCH=1 QUEUE="frames8_s2 emptystart" EVAL=thin TOTAL=585 bash
+#        experiments/gpu/session16.sh, then again on the warm machine (one run per call)
 #   short budget: BENCH=pair QUEUE=none TOTAL=260 (4,096 x 4 and 2,048 x 8 only; TOTAL=170: 4,096 x 4)
 #   experiment 3's cost: BENCH=frames QUEUE=none TOTAL=330 (done in session 46, one H100)
 #   (levers, done in session 29: BENCH=levers LEVERS_FAST=1 QUEUE=none TOTAL=330, before / after / 4,096 x 4)
@@ -127,21 +127,26 @@ queue() {  # NAME ARGS...
   else
     timeout $((limit + 80)) python3 -m mjx_quad.train --env thin --run-dir $dir --time-limit $limit $T "$@" 2>&1 | F | tee -a $OUT/train_$name.log | grep -E "compiled|done|limit|rror"
   fi
-  python3 -m mjx_quad.checkpoint export $dir $OUT/$name.tar.gz 2>&1 | F | tail -1
-  # A returned file may hold 16 MB: a finished several-seed export goes back as its policy only
-  # (no learner: it can be evaluated, not resumed; a warm machine still holds the whole run).
-  if finished $dir && [ $(stat -c %s $OUT/$name.tar.gz) -gt 15000000 ]; then
-    rm $OUT/$name.tar.gz
-    python3 -m mjx_quad.checkpoint export --policy-only $dir $OUT/${name}_policy.tar.gz 2>&1 | F | tail -1
+  # A finished run goes back as its actor only (~2.3 MB: it is evaluated, never resumed from an
+  # export, which with its learner does not fit the carry limit; a warm machine still holds the
+  # whole run), written here, so it restores from a GPU's topology as the tests' fixture does. An
+  # unfinished one goes back whole (~12.5 MB), with its learner, as does a finished one whose
+  # actor-only export failed, so that a finished run never comes back empty.
+  rm -f /tmp/export_$name.log
+  if finished $dir && python3 -m mjx_quad.checkpoint export --actor-only $dir $OUT/${name}_policy.tar.gz > /tmp/export_$name.log 2>&1; then
+    F < /tmp/export_$name.log | tail -1
+  else
+    [ -s /tmp/export_$name.log ] && F < /tmp/export_$name.log | tail -2
+    python3 -m mjx_quad.checkpoint export $dir $OUT/$name.tar.gz 2>&1 | F | tail -1
   fi
   finished $dir && { eval_finished $name; return 0; }
 }
 # QUEUE picks the runs. The default is the unfinished ones: shared, transformer and bf16 finished
 # in sessions 11 and 29, fast, tvision and mvision in session 32, seeds_bf16 and nowalls in session
-# 33, paper_s1, paper_s2 and frames8 in session 47, and on a fresh machine with nothing carried,
-# naming them would retrain them. emptystart fits one call; frames16 (~513 s of training on an
-# H100) does not, so it goes last and finishes in a second call on the warm machine.
-for name in ${QUEUE:-emptystart frames16}; do
+# 33, paper_s1, paper_s2 and frames8 in session 47, frames16 and frames8_s1 in session 48, and on
+# a fresh machine with nothing carried, naming them would retrain them. Each left fits one call
+# (frames16, ~513 s of training on an H100, fitted one on an H200: 456 s).
+for name in ${QUEUE:-frames8_s2 emptystart}; do
   case $name in
     shared) queue shared --model ssd_mamba2 model.shared_trunk=True || break ;;
     transformer) queue transformer --model transformer model.fused_actor_critic=True || break ;;
