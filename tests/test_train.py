@@ -124,7 +124,7 @@ def test_resume_after_a_crash_continues_exactly(finished_run, tmp_path, capsys):
     # summary.json's total covers both calls: the first run's time up to the resumed checkpoint,
     # read off the first run's own log rows (each row: its samples at its call's rate), plus this
     # call's rows, which add up to this call's training time; the iterations the crash lost count once.
-    # Exact sums and bounds, not a ratio of two timings, so a loaded machine cannot fail it.
+    # Exact sums, not a ratio of two timings, so a loaded machine cannot fail it.
     first = json.loads((finished_run / "summary.json").read_text())
     assert first["train_s_total"] == pytest.approx(first["train_s"], rel=1e-6)
 
