@@ -103,6 +103,11 @@ def _params(run):
     return jax.tree.leaves(checkpoint.load_policy(run).params)
 
 
+def _log_rows(run) -> list[dict]:
+    """The rows of `run`'s metrics.jsonl, one per logged iteration."""
+    return [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+
+
 def test_resume_after_a_crash_continues_exactly(finished_run, tmp_path, capsys):
     mngr = checkpoint.manager(finished_run)
     steps = mngr.all_steps()
@@ -132,9 +137,8 @@ def test_resume_after_a_crash_continues_exactly(finished_run, tmp_path, capsys):
         samples = np.diff([env_steps_before] + [row["env_steps"] for row in rows])
         return sum(n / row["env_steps_per_s"] for n, row in zip(samples, rows))
 
-    first_rows = [json.loads(line) for line in (finished_run / "metrics.jsonl").read_text().splitlines()]
-    before_crash = [row for row in first_rows if row["env_steps"] <= steps[-2]]
-    resumed_rows = [json.loads(line) for line in (crashed / "metrics.jsonl").read_text().splitlines()]
+    before_crash = [row for row in _log_rows(finished_run) if row["env_steps"] <= steps[-2]]
+    resumed_rows = _log_rows(crashed)
     assert resumed_rows[: len(before_crash)] == before_crash  # the rows before the crash are kept as they were
     trained_before_s = seconds(before_crash, 0)
     this_call_s = seconds(resumed_rows[len(before_crash) :], steps[-2])
@@ -196,7 +200,7 @@ def test_an_exported_run_resumes_its_learner_with_fresh_environments(finished_ru
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))  # the fresh environments
     assert train.main(["--run-dir", str(moved), "--resume"]) == 0
     assert checkpoint.manager(moved).latest_step() == steps[-1]
-    iterations = [json.loads(line)["iteration"] for line in (moved / "metrics.jsonl").read_text().splitlines()]
+    iterations = [row["iteration"] for row in _log_rows(moved)]
     assert iterations == list(range(1, len(iterations) + 1))  # the log continues where the export stopped
     # A policy-only archive (no learner item, as exports made before this existed) is refused.
     shutil.rmtree(moved / "checkpoints" / str(steps[-1]))
@@ -234,7 +238,7 @@ def test_a_last_call_past_the_budget_keeps_only_the_budget(finished_run, tmp_pat
     run = tmp_path / "c"
     assert train.main(["--run-dir", str(run), *TINY, "train.iterations_per_call=3"]) == 0
     assert checkpoint.manager(run).latest_step() == checkpoint.manager(finished_run).latest_step() == 256
-    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    rows = _log_rows(run)
     assert [r["iteration"] for r in rows] == [1, 2, 3, 4] and rows[-1]["env_steps"] == 256
     assert checkpoint.read_config(run).train.iterations_per_call == 2  # the fitted count, which --resume reuses
     ours, reference = checkpoint.load_policy(run), checkpoint.load_policy(finished_run)

@@ -116,6 +116,10 @@ eval_finished() {  # NAME
   [ -n "$done_" ] && tar -czf $OUT/eval_$1.tar.gz -C $dir $done_
   return 0
 }
+export_run() {  # [--actor-only] RUN OUT.tar.gz: `checkpoint export`, its last line shown, its exit status kept
+  python3 -m mjx_quad.checkpoint export "$@" > /tmp/export.log 2>&1; local rc=$?
+  F < /tmp/export.log | tail -1; return $rc
+}
 queue() {  # NAME ARGS...
   local name=$1; shift; local dir=runs/g16/$name
   [ ! -d $dir ] && [ -d runs/carry/$name/checkpoints ] && cp -r runs/carry/$name $dir
@@ -132,13 +136,7 @@ queue() {  # NAME ARGS...
   # whole run), written here, so it restores from a GPU's topology as the tests' fixture does. An
   # unfinished one goes back whole (~12.5 MB), with its learner, as does a finished one whose
   # actor-only export failed, so that a finished run never comes back empty.
-  rm -f /tmp/export_$name.log
-  if finished $dir && python3 -m mjx_quad.checkpoint export --actor-only $dir $OUT/${name}_policy.tar.gz > /tmp/export_$name.log 2>&1; then
-    F < /tmp/export_$name.log | tail -1
-  else
-    [ -s /tmp/export_$name.log ] && F < /tmp/export_$name.log | tail -2
-    python3 -m mjx_quad.checkpoint export $dir $OUT/$name.tar.gz 2>&1 | F | tail -1
-  fi
+  finished $dir && export_run --actor-only $dir $OUT/${name}_policy.tar.gz || export_run $dir $OUT/$name.tar.gz
   finished $dir && { eval_finished $name; return 0; }
 }
 # QUEUE picks the runs. The default is the unfinished ones: shared, transformer and bf16 finished
