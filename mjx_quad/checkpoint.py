@@ -196,8 +196,7 @@ def _restore_policy_item(mngr: ocp.CheckpointManager, step: int, meta: dict, pat
     except Exception as e:
         raise CheckpointError(f"checkpoint {path} step {step} has no readable config ({type(e).__name__}: {e})") from None
     num_seeds = meta.get("num_seeds", 1)
-    d = config.env.depth
-    ac = make_policy(config.model, PROPRIO_SIZE, (d.frames, d.height, d.width), 12)
+    ac = make_policy(config.model, PROPRIO_SIZE, config.env.depth.shape, 12)
     # Restore onto this process's default device: a checkpoint written on a GPU (or several) then
     # loads on a laptop's CPU, whose device topology orbax would otherwise refuse as a mismatch.
     device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])

@@ -152,6 +152,11 @@ class DepthConfig:
     # `hfield_step_bound` gives the count that is exact for any ray (about 20-37 here).
     hfield_steps: int = 16
 
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """(frames, height, width): one observation's depth stack."""
+        return (self.frames, self.height, self.width)
+
     def validate(self) -> None:
         for name in ("height", "width", "frames", "max_boxes", "max_spheres", "hfield_steps"):
             _positive(f"env.depth.{name}", getattr(self, name))

@@ -268,10 +268,9 @@ def bench_latency(backbone: str, repeats: int = 200) -> dict:
     from mjx_quad.models.policies import make_policy
 
     cfg = RunConfig()
-    ac = make_policy(cfg.model.__class__(backbone=backbone), 93, (cfg.env.depth.frames, cfg.env.depth.height,
-                     cfg.env.depth.width), 12)  # fmt: skip
+    ac = make_policy(cfg.model.__class__(backbone=backbone), 93, cfg.env.depth.shape, 12)
     params = ac.init(jax.random.PRNGKey(0))
-    obs = {"proprio": jnp.zeros((1, 93)), "depth": jnp.zeros((1, cfg.env.depth.frames, cfg.env.depth.height, cfg.env.depth.width))}
+    obs = {"proprio": jnp.zeros((1, 93)), "depth": jnp.zeros((1, *cfg.env.depth.shape))}
     fn = jax.jit(lambda p, o: ac.policy_apply(p, o)[0])
     jax.block_until_ready(fn(params, obs))
     runs = []
@@ -311,10 +310,10 @@ def bench_model(backbone: str, batch: int, repeats: int = 10, overrides=()) -> l
 
     cfg = apply_overrides(RunConfig(), [f"model.backbone={backbone}", *overrides])
     d = cfg.env.depth
-    ac = make_policy(cfg.model, 93, (d.frames, d.height, d.width), 12)
+    ac = make_policy(cfg.model, 93, d.shape, 12)
     params = ac.init(jax.random.PRNGKey(0))
     k1, k2 = jax.random.split(jax.random.PRNGKey(1))
-    obs = {"proprio": jax.random.normal(k1, (batch, 93)), "depth": jax.random.normal(k2, (batch, d.frames, d.height, d.width))}
+    obs = {"proprio": jax.random.normal(k1, (batch, 93)), "depth": jax.random.normal(k2, (batch, *d.shape))}
 
     def forward(p, o):
         mean, _, value = ac.policy_value_apply(p, o)

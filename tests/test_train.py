@@ -219,9 +219,8 @@ def test_policy_trained_on_a_gpu_loads_and_acts_on_the_cpu(tmp_path):
     assert policy.step == 9_961_472 and policy.config.model.backbone == "ssd_mamba2"
     assert all(x.devices() == {jax.devices("cpu")[0]} for x in jax.tree.leaves(policy.params))
     rng = np.random.default_rng(0)
-    depth = policy.config.env.depth  # the stack the policy was trained on (4, 8 or 16 frames)
-    obs = {"proprio": rng.normal(size=(4, 93)).astype(np.float32),
-           "depth": rng.uniform(0, 1, (4, depth.frames, depth.height, depth.width)).astype(np.float32)}
+    depth_shape = policy.config.env.depth.shape  # the stack the policy was trained on (4, 8 or 16 frames)
+    obs = {"proprio": rng.normal(size=(4, 93)).astype(np.float32), "depth": rng.uniform(0, 1, (4, *depth_shape)).astype(np.float32)}
     action = np.asarray(policy.act(obs))
     assert action.shape == (4, 12) and np.all(np.isfinite(action)) and np.all(np.abs(action) <= 1)
     assert np.std(action, axis=0).max() > 1e-3  # a trained policy reacts to its observations

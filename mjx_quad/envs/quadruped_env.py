@@ -138,8 +138,7 @@ class QuadrupedEnv:
 
     @property
     def observation_shapes(self) -> dict[str, tuple[int, ...]]:
-        d = self.config.depth
-        return {"proprio": (robot.PROPRIO_SIZE,), "depth": (d.frames, d.height, d.width)}
+        return {"proprio": (robot.PROPRIO_SIZE,), "depth": self.config.depth.shape}
 
     def reset(self, rng: jax.Array, density: jax.Array | float = 1.0) -> EnvState:
         """A new episode: fresh layout, terrain, robot parameters and spawn pose."""
