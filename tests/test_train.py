@@ -154,8 +154,7 @@ def test_resume_after_a_crash_continues_exactly(finished_run, tmp_path, capsys):
 
 def test_load_policy_acts_and_rejects_bad_paths(finished_run, tmp_path):
     policy = checkpoint.load_policy(finished_run)
-    d = policy.config.env.depth
-    obs = {"proprio": np.zeros((3, 93), np.float32), "depth": np.zeros((3, d.frames, d.height, d.width), np.float32)}
+    obs = {"proprio": np.zeros((3, 93), np.float32), "depth": np.zeros((3, *policy.config.env.depth.shape), np.float32)}
     action = np.asarray(policy.act(obs))
     assert action.shape == (3, 12) and np.all(np.abs(action) <= 1)
     with pytest.raises(checkpoint.CheckpointError, match="does not exist"):
@@ -277,10 +276,9 @@ def test_exported_policy_loads_and_acts_like_the_run(finished_run, tmp_path):
     assert "config.json" in names and not any("/state" in n for n in names)
     original, copy = checkpoint.load_policy(finished_run), checkpoint.load_policy(tmp_path / "copy")
     assert copy.step == original.step
-    d = original.config.env.depth
     rng = np.random.default_rng(0)
     obs = {"proprio": rng.normal(size=(4, 93)).astype(np.float32),
-           "depth": rng.normal(size=(4, d.frames, d.height, d.width)).astype(np.float32)}  # fmt: skip
+           "depth": rng.normal(size=(4, *original.config.env.depth.shape)).astype(np.float32)}  # fmt: skip
     np.testing.assert_array_equal(np.asarray(original.act(obs)), np.asarray(copy.act(obs)))
     with pytest.raises(checkpoint.CheckpointError, match=r"must end in \.tar\.gz"):
         checkpoint.export_policy(finished_run, tmp_path / "policy.zip")
