@@ -70,3 +70,8 @@ def test_the_seed_entries_continue_after_seed_0_each_seed_once():
     frames8_seeds = [resolved(e) for e in ("frames8", "frames8_s1", "frames8_s2")]  # one setting, seeds 0-2
     assert [(c.train.seed, c.env.depth.frames) for c in frames8_seeds] == [(0, 8), (1, 8), (2, 8)]
     assert resolved("emptystart").env.curriculum.start_density == 0.0 < resolved("paper_s1").env.curriculum.start_density
+    transformer_seeds = [resolved(e) for e in ("transformer", "transformer_s1", "transformer_s2")]  # seeds 0-2
+    assert [(c.train.seed, c.model.backbone, c.model.fused_actor_critic) for c in transformer_seeds] == [
+        (0, "transformer", True), (1, "transformer", True), (2, "transformer", True)]  # fmt: skip
+    empty_seeds = [resolved(e) for e in ("emptystart", "emptystart_s1")]
+    assert [(c.train.seed, c.env.curriculum.start_density) for c in empty_seeds] == [(0, 0.0), (1, 0.0)]

@@ -209,13 +209,15 @@ def test_an_exported_run_resumes_its_learner_with_fresh_environments(finished_ru
 
 
 def test_policy_trained_on_a_gpu_loads_and_acts_on_the_cpu(tmp_path):
-    # A real export of an H100 run (experiments/results/thin_training_10m): orbax records the
-    # device topology it was saved from, and load_policy must restore onto this process's CPU.
-    archive = Path(__file__).parents[1] / "experiments/results/thin_training_10m/ssd_mamba2_policy.tar.gz"
+    # A real actor-only export written on an H100 (the 8-frame seed 2 of experiments/results/
+    # thin_training_24m): orbax records the device topology it was saved from, and load_policy
+    # must restore onto this process's CPU.
+    archive = Path(__file__).parents[1] / "experiments/results/thin_training_24m/ssd_mamba2_frames8_seed2_policy.tar.gz"
     with tarfile.open(archive) as tar:
         tar.extractall(tmp_path, filter="data")
     policy = checkpoint.load_policy(tmp_path)
-    assert policy.step == 9_961_472 and policy.config.model.backbone == "ssd_mamba2"
+    assert policy.step == 24_576_000 and policy.config.model.backbone == "ssd_mamba2"
+    assert policy.config.env.depth.frames == 8
     assert all(x.devices() == {jax.devices("cpu")[0]} for x in jax.tree.leaves(policy.params))
     rng = np.random.default_rng(0)
     depth_shape = policy.config.env.depth.shape  # the stack the policy was trained on (4, 8 or 16 frames)

@@ -22,6 +22,9 @@
 #       frames8_s1   8 frames, seed 1 (and frames8_s2, seed 2): seeds beside frames8's seed 0
 #       emptystart   the paper setting (fused) with the curriculum starting from empty layouts
 #                    (env.curriculum.start_density=0; the walls probe's second remedy)
+#       transformer_s1  Transformer Proprio-Vision (fused), seed 1 (and transformer_s2, seed 2):
+#                    seeds beside its seed 0, for experiment 1's SSD-Mamba2 vs Transformer ranking
+#       emptystart_s1  emptystart at seed 1
 #  BENCH=levers replaces step 1: the fastest configuration with its time breakdown before and after
 #     the parallel dart throwing, then 4,096 envs x 4 steps, once per machine (runs/g16/levers.done);
 #     carry runs/base_src too (see below).
@@ -30,7 +33,7 @@
 #  BENCH=pair replaces step 1: the fastest configuration at 4,096 x 4 and at 2,048 x 8, headline
 #     figures only (~200 s), once per machine (runs/g16/pair.done): the 100k target on this card.
 #     Every run is exported when its call ends: $OUT/NAME.tar.gz while unfinished, $OUT/NAME_policy.tar.gz (actor only) once finished.
-#   run: SKIP_BENCH=1 QUEUE="frames8_s2 emptystart" EVAL=thin TOTAL=585 bash
+#   run: SKIP_BENCH=1 QUEUE="transformer_s1 transformer_s2 emptystart_s1" EVAL=thin TOTAL=585 bash
 #        experiments/gpu/session16.sh, then again on the warm machine (one run per call)
 #   short budget: BENCH=pair QUEUE=none TOTAL=260 (4,096 x 4 and 2,048 x 8 only; TOTAL=170: 4,096 x 4)
 #   experiment 3's cost: BENCH=frames QUEUE=none TOTAL=330 (done in session 46, one H100)
@@ -141,10 +144,11 @@ queue() {  # NAME ARGS...
 }
 # QUEUE picks the runs. The default is the unfinished ones: shared, transformer and bf16 finished
 # in sessions 11 and 29, fast, tvision and mvision in session 32, seeds_bf16 and nowalls in session
-# 33, paper_s1, paper_s2 and frames8 in session 47, frames16 and frames8_s1 in session 48, and on
+# 33, paper_s1, paper_s2 and frames8 in session 47, frames16 and frames8_s1 in session 48,
+# frames8_s2 and emptystart in session 50, and on
 # a fresh machine with nothing carried, naming them would retrain them. Each left fits one call
 # (frames16, ~513 s of training on an H100, fitted one on an H200: 456 s).
-for name in ${QUEUE:-frames8_s2 emptystart}; do
+for name in ${QUEUE:-transformer_s1 transformer_s2 emptystart_s1}; do
   case $name in
     shared) queue shared --model ssd_mamba2 model.shared_trunk=True || break ;;
     transformer) queue transformer --model transformer model.fused_actor_critic=True || break ;;
@@ -176,8 +180,16 @@ for name in ${QUEUE:-frames8_s2 emptystart}; do
     # The second remedy (session 33: trained without walls, it walks forward on flat but only 8.4 m
     # on thin): keep the walls, start the curriculum with no pillars (the default starts at 0.2).
     emptystart) queue emptystart --model ssd_mamba2 model.fused_actor_critic=True env.curriculum.start_density=0.0 || break ;;
+    # Seeds 1-2 of the Transformer Proprio-Vision baseline (fused, as its seed 0): its one seed
+    # leads every SSD-Mamba2 seed in training (18.3 m over the last 3 M steps against 10.8-13.8 m),
+    # experiment 1's headline comparison, and one seed cannot rank the two (~6 min each on an H200).
+    transformer_s1) queue transformer_s1 --model transformer model.fused_actor_critic=True --seed 1 || break ;;
+    transformer_s2) queue transformer_s2 --model transformer model.fused_actor_critic=True --seed 2 || break ;;
+    # Seed 1 of the curriculum from empty layouts (session 50: seed 0 walked 19 m on thin's first
+    # layout set, the paper setting's seed 0 15.5 m).
+    emptystart_s1) queue emptystart_s1 --model ssd_mamba2 model.fused_actor_critic=True env.curriculum.start_density=0.0 --seed 1 || break ;;
     none) ;;
-    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer, bf16, fast, tvision, mvision, seeds_bf16, nowalls, paper_s1, paper_s2, frames8, frames16, frames8_s1, frames8_s2, emptystart, none"; break ;;
+    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer, bf16, fast, tvision, mvision, seeds_bf16, nowalls, paper_s1, paper_s2, frames8, frames16, frames8_s1, frames8_s2, emptystart, transformer_s1, transformer_s2, emptystart_s1, none"; break ;;
   esac
 done
 ls -la $OUT; echo "elapsed ${SECONDS}s"
