@@ -45,6 +45,11 @@ def test_the_script_has_the_entries_its_default_queue_names():
     assert {"seeds_bf16", "paper_s1", "paper_s2", "nowalls"} <= set(ENTRIES)
 
 
+def test_the_unknown_entry_error_lists_exactly_the_entries():
+    listed = re.search(r"unknown QUEUE entry '\$name'; valid: ([^\"]*)\"", TEXT).group(1).split(", ")
+    assert sorted(listed) == sorted([*ENTRIES, "none"])  # the hand-kept list cannot drift from the case labels
+
+
 @pytest.mark.parametrize("entry", sorted(ENTRIES))
 def test_each_queue_entry_resolves_to_a_valid_run_config(entry):
     # queue() starts a fresh run as: train --env thin --run-dir DIR --time-limit LIMIT $T ARGS...

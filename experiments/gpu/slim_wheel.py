@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 import zipfile
 from pathlib import Path
 
@@ -22,15 +21,15 @@ def slim(wheel: Path, prefixes: list[str]) -> tuple[int, int]:
     """Drop every member under `prefixes` from `wheel`, atomically. Returns (bytes before, after)."""
     if not all(p.endswith("/") for p in prefixes):
         raise ValueError(f"prefixes must name folders ending in '/': {prefixes}")
+    prefixes = tuple(prefixes)  # str.startswith takes a tuple
     before = wheel.stat().st_size
     with zipfile.ZipFile(wheel) as source:
         names = source.namelist()
-        dropped = [n for n in names if n.startswith(tuple(prefixes))]
+        dropped = {n for n in names if n.startswith(prefixes)}
         if not dropped:
-            raise ValueError(f"{wheel.name} has nothing under {prefixes} (already slimmed?)")
+            raise ValueError(f"{wheel.name} has nothing under {list(prefixes)} (already slimmed?)")
         record = next(n for n in names if n.endswith(".dist-info/RECORD"))
-        fd, tmp = tempfile.mkstemp(dir=wheel.parent, suffix=".whl.tmp")
-        os.close(fd)
+        tmp = wheel.with_name(wheel.name + ".tmp")  # beside it, so os.replace stays on one filesystem
         try:
             with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as out:
                 for info in source.infolist():
@@ -39,12 +38,11 @@ def slim(wheel: Path, prefixes: list[str]) -> tuple[int, int]:
                     data = source.read(info)
                     if info.filename == record:
                         lines = data.decode().splitlines()
-                        data = ("\n".join(l for l in lines if not l.startswith(tuple(prefixes))) + "\n").encode()
+                        data = ("\n".join(l for l in lines if not l.startswith(prefixes)) + "\n").encode()
                     out.writestr(info, data)
             os.replace(tmp, wheel)
-        except BaseException:
-            os.unlink(tmp)
-            raise
+        finally:
+            tmp.unlink(missing_ok=True)
     return before, wheel.stat().st_size
 
 
