@@ -33,7 +33,7 @@
 #  BENCH=pair replaces step 1: the fastest configuration at 4,096 x 4 and at 2,048 x 8, headline
 #     figures only (~200 s), once per machine (runs/g16/pair.done): the 100k target on this card.
 #     Every run is exported when its call ends: $OUT/NAME.tar.gz while unfinished, $OUT/NAME_policy.tar.gz (actor only) once finished.
-#   run: SKIP_BENCH=1 QUEUE="transformer_s1 transformer_s2 emptystart_s1" EVAL=thin TOTAL=585 bash
+#   run: SKIP_BENCH=1 QUEUE="transformer_s2 emptystart_s1" EVAL=thin TOTAL=585 bash
 #        experiments/gpu/session16.sh, then again on the warm machine (one run per call)
 #   short budget: BENCH=pair QUEUE=none TOTAL=260 (4,096 x 4 and 2,048 x 8 only; TOTAL=170: 4,096 x 4)
 #   experiment 3's cost: BENCH=frames QUEUE=none TOTAL=330 (done in session 46, one H100)
@@ -148,7 +148,7 @@ queue() {  # NAME ARGS...
 # frames8_s2 and emptystart in session 50, and on
 # a fresh machine with nothing carried, naming them would retrain them. Each left fits one call
 # (frames16, ~513 s of training on an H100, fitted one on an H200: 456 s).
-for name in ${QUEUE:-transformer_s1 transformer_s2 emptystart_s1}; do
+for name in ${QUEUE:-transformer_s2 emptystart_s1}; do
   case $name in
     shared) queue shared --model ssd_mamba2 model.shared_trunk=True || break ;;
     transformer) queue transformer --model transformer model.fused_actor_critic=True || break ;;

@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# Every seed-pooled table and figure of this folder, remade from the saved evaluations
+# (RUN/eval_*.json) and training metrics (RUN/metrics.jsonl.gz); no training, no evaluation.
+#   bash experiments/results/thin_training_24m/regenerate.sh      (from the repository root)
+# Each seed pool is named once here. A pool's runs must be one setting and evaluated alike
+# (experiments/common.seed_groups checks that), so a pool joins a table only where all its runs
+# have that table's evaluations: the 64-episode tables (thin, rugged, sphere, flat) are the only
+# ones the two-seed shared-trunk program was evaluated on.
+set -euo pipefail
+cd "$(dirname "$0")/../../.."
+PY=${PY:-.venv/bin/python}
+[ -x "$PY" ] || PY=python3
+DIR=experiments/results/thin_training_24m
+
+SSD="--pool ssd_mamba2_3_seeds=ssd_mamba2,ssd_mamba2_seed1,ssd_mamba2_seed2"
+FRAMES8="--pool ssd_mamba2_frames8_3_seeds=ssd_mamba2_frames8,ssd_mamba2_frames8_seed1,ssd_mamba2_frames8_seed2"
+TRANSFORMER="--pool transformer_2_seeds=transformer,transformer_seed1"
+BF16="--pool ssd_mamba2_shared_bf16_3_seeds=ssd_mamba2_shared_bf16,ssd_mamba2_shared_bf16_seeds1-2"
+POOLS=${POOLS:-"$FRAMES8 $TRANSFORMER"}  # beside $SSD (and $BF16 where it fits), in this order
+
+three() { echo "$1+$1_layouts1+$1_layouts2"; }  # one policy's episodes over the three layout sets
+table() { "$PY" experiments/results_table.py "$DIR" "$@" > /dev/null; echo "  ${*:1:2}"; }
+
+echo "64-episode tables (one layout set):"
+table --eval thin_cpu,thin --name thin_cpu --plot $SSD $BF16 $POOLS
+for scene in rugged sphere flat; do table --eval ${scene}_cpu --plot $SSD $BF16 $POOLS; done
+for eval in moving_cpu thin_dr_cpu; do table --eval $eval --plot $SSD $POOLS; done
+
+echo "three layout sets pooled:"
+for eval in thin_cpu rugged_cpu sphere_cpu moving_cpu thin_dr_cpu thin_lat_cpu; do
+  table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS
+done
+for eval in rugged_lat_cpu sphere_lat_cpu; do table --eval "$(three $eval)" --name ${eval}_3_layouts $SSD $POOLS; done
+
+echo "nominal against latency, per run:"
+for scene in thin rugged sphere; do
+  plot=""; [ $scene = thin ] && plot=--plot
+  "$PY" experiments/factor_probe.py "$DIR" --name ${scene}_latency_vs_nominal_cpu $plot \
+    --condition "nominal=$(three ${scene}_cpu)" --condition "latency=$(three ${scene}_lat_cpu)" > /dev/null
+  echo "  ${scene}_latency_vs_nominal_cpu"
+done
+
+echo "learning curves and steps to threshold:"
+"$PY" experiments/sample_efficiency.py --runs "$DIR" --out "$DIR" $SSD $BF16 $POOLS > /dev/null
+echo "  {return,distance,collisions}_vs_steps.png, steps_to_threshold.md"
