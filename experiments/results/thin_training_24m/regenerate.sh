@@ -25,6 +25,8 @@ echo "64-episode tables (one layout set):"
 table --eval thin_cpu,thin --name thin_cpu --plot $SSD $BF16 $POOLS
 for scene in rugged sphere flat; do table --eval ${scene}_cpu --plot $SSD $BF16 $POOLS; done
 for eval in moving_cpu thin_dr_cpu; do table --eval $eval --plot $SSD $POOLS; done
+# the walls probe over seeds (the 8-frame seeds were not run on these)
+for eval in flat_walls_cpu thin_no_walls_cpu; do table --eval $eval --plot $SSD $TRANSFORMER; done
 
 echo "three layout sets pooled:"
 for eval in thin_cpu rugged_cpu sphere_cpu moving_cpu thin_dr_cpu thin_lat_cpu; do
