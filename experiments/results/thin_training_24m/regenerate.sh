@@ -33,6 +33,7 @@ for eval in thin_cpu rugged_cpu sphere_cpu moving_cpu thin_dr_cpu thin_lat_cpu; 
   table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS
 done
 for eval in rugged_lat_cpu sphere_lat_cpu; do table --eval "$(three $eval)" --name ${eval}_3_layouts $SSD $POOLS; done
+table --eval "$(three rugged_dr_cpu)" --name rugged_dr_cpu_3_layouts --plot $SSD $TRANSFORMER  # no 8-frame seeds here
 
 echo "nominal against latency, per run:"
 for scene in thin rugged sphere; do
@@ -41,6 +42,11 @@ for scene in thin rugged sphere; do
     --condition "nominal=$(three ${scene}_cpu)" --condition "latency=$(three ${scene}_lat_cpu)" > /dev/null
   echo "  ${scene}_latency_vs_nominal_cpu"
 done
+
+echo "nominal against full randomisation on rugged, per run:"
+"$PY" experiments/factor_probe.py "$DIR" --name rugged_dr_change_cpu --plot \
+  --condition "nominal=$(three rugged_cpu)" --condition "all=$(three rugged_dr_cpu)" > /dev/null
+echo "  rugged_dr_change_cpu"
 
 echo "learning curves and steps to threshold:"
 "$PY" experiments/sample_efficiency.py --runs "$DIR" --out "$DIR" $SSD $BF16 $POOLS > /dev/null
