@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Every seed-pooled table and figure of this folder, remade from the saved evaluations
 # (RUN/eval_*.json) and training metrics (RUN/metrics.jsonl.gz); no training, no evaluation.
-#   bash experiments/results/thin_training_24m/regenerate.sh      (from the repository root)
+#   bash experiments/results/thin_training_24m/regenerate.sh   (from any folder; it runs at the repository root)
+# POOLS="..." replaces the frame-length and Transformer pools (to remake a table as it was before one).
 # Each seed pool is named once here. A pool's runs must be one setting and evaluated alike
 # (experiments/common.seed_groups checks that), so a pool joins a table only where all its runs
 # have that table's evaluations: the 64-episode tables (thin, rugged, sphere, flat) are the only
