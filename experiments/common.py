@@ -152,12 +152,19 @@ def seed_group_configs(setting: Path, runs: Path | None = None) -> dict:
     configs = {g: finished_run_config(runs, g) for g in groups}
     groups.sort(key=lambda g: configs[g].train.seed)
     check_one_setting({g.name: configs[g] for g in groups}, f"{setting}: seed groups")
-    for a, b in zip(groups, groups[1:]):
+    check_distinct_seeds({g.name: configs[g] for g in groups}, f"{setting}: seed groups")
+    return {g: configs[g] for g in groups}
+
+
+def check_distinct_seeds(configs: dict, where: str) -> None:
+    """Fails, naming the pair, when two of the RunConfigs (by run name) hold a seed in common:
+    pooling them would count that seed twice."""
+    ordered = sorted(configs, key=lambda name: configs[name].train.seed)
+    for a, b in zip(ordered, ordered[1:]):
         ta, tb = configs[a].train, configs[b].train
         if ta.seed + ta.num_seeds > tb.seed:
-            fail(f"{setting}: seed groups {a.name} (seeds {ta.seed}-{ta.seed + ta.num_seeds - 1}) and {b.name} "
+            fail(f"{where} {a} (seeds {ta.seed}-{ta.seed + ta.num_seeds - 1}) and {b} "
                  f"(seeds {tb.seed}-{tb.seed + tb.num_seeds - 1}) share a seed")  # fmt: skip
-    return {g: configs[g] for g in groups}
 
 
 def seed_groups(setting: Path, runs: Path | None = None) -> list[Path]:

@@ -1,12 +1,12 @@
 """The seed pools that experiments/results/thin_training_24m/regenerate.sh hands to every table are
 real pools: each names run folders that exist there, of one setting (the check the table scripts
-make before reading anything), with distinct seeds, as many as the label counts. A pool that went
+make before reading anything), with distinct seeds (seed groups' own check), as many as the label
+counts. A pool that went
 stale (a run renamed, a seed pooled twice, a label left at the old count) would otherwise surface
 only when someone remakes the tables, as a one-line error or, worse, a mislabelled row."""
 
 from __future__ import annotations
 
-import json
 import re
 import subprocess
 import sys
@@ -22,6 +22,7 @@ import common  # noqa: E402
 RESULTS = ROOT / "experiments" / "results" / "thin_training_24m"
 SCRIPT = RESULTS / "regenerate.sh"
 POOLS = dict(common.pool_spec(spec) for spec in re.findall(r"--pool (\S+?)\"", SCRIPT.read_text()))
+RUNS = sorted(p.name for p in RESULTS.iterdir() if (p / "config.json").exists())
 
 
 def test_the_script_parses_and_names_its_pools():
@@ -32,12 +33,9 @@ def test_the_script_parses_and_names_its_pools():
 @pytest.mark.parametrize("label", sorted(POOLS))
 def test_each_pool_is_one_setting_with_distinct_seeds_as_many_as_its_label_says(label):
     members = POOLS[label]
-    available = sorted(p.name for p in RESULTS.iterdir() if (p / "config.json").exists())
-    common.check_pools([(label, members)], RESULTS, available)
-    seeds = []
-    for run in members:
-        train = json.loads((RESULTS / run / "config.json").read_text())["train"]
-        seeds += range(train["seed"], train["seed"] + train["num_seeds"])
-    assert len(set(seeds)) == len(seeds), (label, seeds)
+    common.check_pools([(label, members)], RESULTS, RUNS)  # each named run exists; one setting
+    configs = {run: common.finished_run_config(RESULTS, RESULTS / run) for run in members}
+    assert len(set(members)) == len(members), (label, members)
+    common.check_distinct_seeds(configs, f"--pool {label}")  # no seed counted twice
     count = re.search(r"_(\d+)_seeds$", label)
-    assert count and int(count.group(1)) == len(seeds), (label, seeds)
+    assert count and int(count.group(1)) == common.total_seeds(configs), (label, common.total_seeds(configs))

@@ -2,7 +2,6 @@
 # Every seed-pooled table and figure of this folder, remade from the saved evaluations
 # (RUN/eval_*.json) and training metrics (RUN/metrics.jsonl.gz); no training, no evaluation.
 #   bash experiments/results/thin_training_24m/regenerate.sh   (from any folder; it runs at the repository root)
-# POOLS="..." replaces the frame-length and Transformer pools (to remake a table as it was before one).
 # Each seed pool is named once here. A pool's runs must be one setting and evaluated alike
 # (experiments/common.seed_groups checks that), so a pool joins a table only where all its runs
 # have that table's evaluations: the 64-episode tables (thin, rugged, sphere, flat) are the only
@@ -17,7 +16,7 @@ SSD="--pool ssd_mamba2_3_seeds=ssd_mamba2,ssd_mamba2_seed1,ssd_mamba2_seed2"
 FRAMES8="--pool ssd_mamba2_frames8_3_seeds=ssd_mamba2_frames8,ssd_mamba2_frames8_seed1,ssd_mamba2_frames8_seed2"
 TRANSFORMER="--pool transformer_2_seeds=transformer,transformer_seed1"
 BF16="--pool ssd_mamba2_shared_bf16_3_seeds=ssd_mamba2_shared_bf16,ssd_mamba2_shared_bf16_seeds1-2"
-POOLS=${POOLS:-"$FRAMES8 $TRANSFORMER"}  # beside $SSD (and $BF16 where it fits), in this order
+POOLS="$FRAMES8 $TRANSFORMER"  # after $SSD (and $BF16 where it fits), in this order
 
 three() { echo "$1+$1_layouts1+$1_layouts2"; }  # one policy's episodes over the three layout sets
 table() { "$PY" experiments/results_table.py "$DIR" "$@" > /dev/null; echo "  ${*:1:2}"; }
