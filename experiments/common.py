@@ -174,12 +174,17 @@ def seed_groups(setting: Path, runs: Path | None = None) -> list[Path]:
 
 def check_pools(pools: list[tuple[str, list[str]]], runs: Path, available) -> None:
     """--pool LABEL=RUN,RUN,... checked before anything is read: every RUN is one of `available`
-    (run folders in `runs`), and each pool's runs are one setting."""
+    (run folders in `runs`), named once, and each pool's runs are one setting with no seed in
+    common (else a seed would count twice in the pooled row)."""
     for label, members in pools:
-        for m in members:
+        for i, m in enumerate(members):
             if m not in available:
                 fail(f"--pool {label}: no run {m!r} in {runs}; runs there: {', '.join(available)}")
-        check_one_setting({m: finished_run_config(runs, runs / m) for m in members}, f"--pool {label}")
+            if m in members[:i]:
+                fail(f"--pool {label}: run {m!r} is named twice; each run's seeds pool once")
+        configs = {m: finished_run_config(runs, runs / m) for m in members}
+        check_one_setting(configs, f"--pool {label}")
+        check_distinct_seeds(configs, f"--pool {label}")
 
 
 def pool_spec(text: str) -> tuple[str, list[str]]:

@@ -9,7 +9,8 @@ Each run folder in RUNS (config.json and summary.json in it) gives a row from it
 `eval_<NAME>.json`, the first of the --eval names it has (the file column says which). --pool
 LABEL=RUN,RUN,... adds a row over the seeds of those runs, the spread over their seed means, as
 one program of all of them would report; they must be one setting (experiments/common.seed_groups
-checks the same fields) and evaluated alike (scene, episodes, overrides). Rows of runs without
+checks the same fields), each named once with no seed in common, and evaluated alike (scene,
+episodes, overrides). Rows of runs without
 any of the files are left out and listed. A name A+B pools the episodes of eval_A.json and
 eval_B.json (one policy on other layouts: `evaluate --eval-seed`) into one row. The table goes to
 RUNS/<first --eval name>.{md,csv} (--out DIR and --name NAME to change it).

@@ -1,6 +1,7 @@
 """experiments/results_table.py builds the README tables from saved `evaluate --json` files: rows
 checked against hand-computed figures, seeds of one setting pooled as one program would report them,
-and pools of different settings or differently evaluated runs refused in one line."""
+and pools of different settings, differently evaluated runs, a run named twice or runs sharing a
+seed refused in one line."""
 
 from __future__ import annotations
 
@@ -44,7 +45,7 @@ def table_rows(out: Path, name: str = "thin_cpu") -> dict[str, list[str]]:
 
 def test_one_row_per_run_and_a_pooled_row_over_their_seeds(tmp_path):
     make_run(tmp_path, "a", [4.0], collided=5)  # one seed: 5 of its 8 episodes collided
-    make_run(tmp_path, "b", [8.0, 12.0])
+    make_run(tmp_path, "b", [8.0, 12.0], overrides=["train.seed=1"])
     (tmp_path / "not_a_run").mkdir()
     out = results_table.main([str(tmp_path), "--eval", "thin_cpu", "--pool", "ab=a,b", "--out", str(tmp_path / "t")])
     rows = table_rows(out)
@@ -75,7 +76,7 @@ def test_the_first_named_file_a_run_has_is_used(tmp_path):
 ])  # fmt: skip
 def test_a_pool_of_different_settings_or_evaluations_is_refused(tmp_path, capsys, second, evaluation, named):
     make_run(tmp_path, "a", [4.0])  # written before scene overrides and randomize_only existed: read as [], None
-    make_run(tmp_path, "b", [8.0], overrides=second, evaluation=evaluation)
+    make_run(tmp_path, "b", [8.0], overrides=[*second, "train.seed=1"], evaluation=evaluation)
     with pytest.raises(SystemExit) as e:
         results_table.main([str(tmp_path), "--eval", "thin_cpu", "--pool", "ab=a,b", "--out", str(tmp_path / "t")])
     err = capsys.readouterr().err.strip()
@@ -86,12 +87,15 @@ def test_a_pool_of_different_settings_or_evaluations_is_refused(tmp_path, capsys
 @pytest.mark.parametrize("argv, named", [
     (["--pool", "ab=a,zz"], "no run 'zz'"),
     (["--pool", "ab=a"], "two runs or more"),
+    (["--pool", "aa=a,a"], "run 'a' is named twice"),
+    (["--pool", "ac=a,c"], "a (seeds 0-0) and c (seeds 0-0) share a seed"),
     (["--eval", "rugged_cpu"], "no run has any of eval_{rugged_cpu}.json"),
     (["--name", "../escape"], "--name '../escape': a plain file name is expected"),
     (["--eval", "thin_cpu,../a/eval_thin_cpu"], "--eval '../a/eval_thin_cpu': a plain file name is expected"),
 ])  # fmt: skip
 def test_bad_input_is_refused_before_anything_is_written(tmp_path, capsys, argv, named):
     make_run(tmp_path, "a", [4.0])
+    make_run(tmp_path, "c", [6.0])  # seed 0 too: a copy of a's setting and seed
     args = [str(tmp_path), "--out", str(tmp_path / "t"), *argv]
     if "--eval" not in argv:
         args += ["--eval", "thin_cpu"]
