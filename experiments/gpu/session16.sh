@@ -14,17 +14,13 @@
 #       mvision      Mamba2 Vision-Only, fused networks (experiment 1's last missing baseline)
 #       seeds_bf16   shared trunk + bf16, seeds 1-2 in one program (49 M env steps; 451 s on an H200)
 #       nowalls      two networks (fused) on `thin` without its side walls (381 s on an H200; the walls probe)
-#       paper_s1     two networks (fused), seed 1 alone (~6.5 min on an H200: one call)
-#       paper_s2     the same, seed 2: with seed 0, 3 seeds of the paper setting, as seed groups
-#                    (experiments/common.seed_groups pools them)
 #       frames8      the paper setting (fused) with 8 stacked depth frames (experiment 3, seed 0)
 #       frames16     the same with 16 frames
-#       frames8_s1   8 frames, seed 1 (and frames8_s2, seed 2): seeds beside frames8's seed 0
 #       emptystart   the paper setting (fused) with the curriculum starting from empty layouts
 #                    (env.curriculum.start_density=0; the walls probe's second remedy)
-#       transformer_s1  Transformer Proprio-Vision (fused), seed 1 (and transformer_s2, seed 2):
-#                    seeds beside its seed 0, for experiment 1's SSD-Mamba2 vs Transformer ranking
-#       emptystart_s1  emptystart at seed 1
+#       SETTING_sN   seed N (1-9) of a seeded setting, one seed per call (see seeded below):
+#                    paper, transformer, tvision, mvision, proprio, frames8, frames16, emptystart,
+#                    e.g. paper_s4 or transformer_s3: the seeds experiments 1 and 3 pool
 #  BENCH=levers replaces step 1: the fastest configuration with its time breakdown before and after
 #     the parallel dart throwing, then 4,096 envs x 4 steps, once per machine (runs/g16/levers.done);
 #     carry runs/base_src too (see below).
@@ -33,7 +29,7 @@
 #  BENCH=pair replaces step 1: the fastest configuration at 4,096 x 4 and at 2,048 x 8, headline
 #     figures only (~200 s), once per machine (runs/g16/pair.done): the 100k target on this card.
 #     Every run is exported when its call ends: $OUT/NAME.tar.gz while unfinished, $OUT/NAME_policy.tar.gz (actor only) once finished.
-#   run: SKIP_BENCH=1 QUEUE="transformer_s2 emptystart_s1" EVAL=thin TOTAL=585 bash
+#   run: SKIP_BENCH=1 QUEUE="paper_s4 transformer_s3" EVAL=thin TOTAL=585 bash
 #        experiments/gpu/session16.sh, then again on the warm machine (one run per call)
 #   short budget: BENCH=pair QUEUE=none TOTAL=260 (4,096 x 4 and 2,048 x 8 only; TOTAL=170: 4,096 x 4)
 #   experiment 3's cost: BENCH=frames QUEUE=none TOTAL=330 (done in session 46, one H100)
@@ -42,6 +38,66 @@
 #   carry: [".whl"] (plus "runs/base_src" for BENCH=levers, "runs/carry" to resume an exported run)
 MODE=${BENCH:-bench}  # the step-1 benches; each runs once per machine (runs/g16/MODE.done)
 case $MODE in bench|levers|pair|frames) ;; *) echo "error: unknown BENCH '$BENCH'; valid: levers, pair, frames (or unset)"; exit 2 ;; esac
+BEST="model.shared_trunk=True model.compute_dtype=bfloat16"
+FAST="$BEST ppo.num_envs=4096 ppo.unroll_length=4"  # the same 16,384 samples per iteration
+# Seeds 1-9 of a setting, queued as SETTING_sN (paper_s3, transformer_s4, frames8_s5, ...): every
+# argument but --seed, as that setting's seed 0 was trained, so that experiments/common pools them
+# (only train.* and model.fused_actor_critic may differ within a pool). One seed per program:
+# config.validate refuses vmapped seeds of the fused pair (they crash XLA:CPU), and one fused seed
+# is the faster loop. Each fits one call (~400-460 s of training on an H100), proprio ~3 a call.
+#   paper        SSD-Mamba2 Proprio-Vision, two networks (the paper setting; seeds 1-3 done in 47, 52)
+#   transformer  Transformer Proprio-Vision (seeds 1-2 done in sessions 51-52)
+#   tvision / mvision / proprio   the Vision-Only and Proprio-Only baselines of experiment 1
+#   frames8 / frames16            experiment 3's longer stacks (frames8 seeds 1-2 done in 48, 50)
+#   emptystart   the curriculum from empty layouts (seed 1 done in session 52)
+SEEDED="paper, transformer, tvision, mvision, proprio, frames8, frames16, emptystart"
+seeded() {  # SETTING: its train arguments without the seed
+  case $1 in
+    paper) echo "--model ssd_mamba2 model.fused_actor_critic=True" ;;
+    transformer) echo "--model transformer model.fused_actor_critic=True" ;;
+    tvision) echo "--model transformer_vision model.fused_actor_critic=True" ;;
+    mvision) echo "--model mamba2_vision model.fused_actor_critic=True" ;;
+    proprio) echo "--model proprio_only model.fused_actor_critic=True" ;;
+    frames8) echo "--model ssd_mamba2 model.fused_actor_critic=True --frames 8" ;;
+    frames16) echo "--model ssd_mamba2 model.fused_actor_critic=True --frames 16" ;;
+    emptystart) echo "--model ssd_mamba2 model.fused_actor_critic=True env.curriculum.start_density=0.0" ;;
+    *) return 1 ;;
+  esac
+}
+ENTRIES="shared bf16 fast seeds_bf16 nowalls transformer tvision mvision frames8 frames16 emptystart"
+entry_args() {  # NAME: the train arguments of QUEUE entry NAME (none for none); one error line if unknown
+  case $1 in
+    shared) echo "--model ssd_mamba2 model.shared_trunk=True" ;;
+    bf16) echo "--model ssd_mamba2 $BEST" ;;
+    fast) echo "--model ssd_mamba2 $FAST" ;;
+    # Seeds 1-2 of the shared trunk + bf16 in one program, beside bf16's seed 0 (done in session
+    # 33): a run must finish within one session, since an export with its learner is too big to
+    # carry to a fresh machine.
+    seeds_bf16) echo "--model ssd_mamba2 $BEST --seed 1 --num-seeds 2" ;;
+    # `thin` without its side walls: on `flat` the thin-trained SSD-Mamba2 policies stop or walk
+    # backwards, and put the walls back and they walk forward (session 32). Does a policy trained
+    # without them walk forward by itself, and still as far on `thin`?
+    nowalls) echo "--model ssd_mamba2 model.fused_actor_critic=True env.scene.wall_y=0.0" ;;
+    transformer|tvision|mvision|frames8|frames16|emptystart) seeded $1 ;;  # a seeded setting's seed 0
+    *_s[1-9]) seeded ${1%_s[1-9]} > /dev/null || { echo "error: unknown QUEUE entry '$1': '${1%_s[1-9]}' is not a seeded setting; SETTING_s1 to SETTING_s9 for SETTING in $SEEDED" >&2; return 1; }
+      echo "$(seeded ${1%_s[1-9]}) --seed ${1##*_s}" ;;
+    none) ;;
+    *) echo "error: unknown QUEUE entry '$1'; valid: ${ENTRIES// /, }, none, or SETTING_s1 to SETTING_s9 for SETTING in $SEEDED" >&2; return 1 ;;
+  esac
+}
+# QUEUE picks the runs. The default is the next unfinished seeds: shared, transformer and bf16
+# finished in sessions 11 and 29, fast, tvision and mvision in session 32, seeds_bf16 and nowalls
+# in session 33, paper_s1, paper_s2 and frames8 in session 47, frames16 and frames8_s1 in session
+# 48, frames8_s2 and emptystart in session 50, transformer_s1 in 51, transformer_s2, emptystart_s1
+# and paper_s3 in 52; on a fresh machine with nothing carried, naming them would retrain them.
+QUEUE=${QUEUE:-paper_s4 transformer_s3}
+# DRY_RUN=1: print "NAME: ARGS" for each QUEUE entry and stop, before any setup; DRY_RUN=list: the
+# names of every entry there is (each seeded setting's seeds 1-9 included).
+if [ "${DRY_RUN:-0}" = list ]; then
+  echo $ENTRIES; for setting in ${SEEDED//,/}; do for n in 1 2 3 4 5 6 7 8 9; do echo ${setting}_s$n; done; done; exit 0
+fi
+for name in $QUEUE; do entry_args $name > /dev/null || exit 2; done  # every entry known before any setup
+[ "${DRY_RUN:-0}" = 1 ] && { for name in $QUEUE; do echo "$name: $(entry_args $name)"; done; exit 0; }
 source experiments/gpu/setup.sh
 export XLA_FLAGS="--xla_gpu_experimental_enable_fusion_autotuner=false"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/gpu.txt
@@ -55,8 +111,6 @@ bench_train() {  # LIMIT_S ARGS...: one `bench train` of SSD-Mamba2 if LIMIT_S +
 }
 quick_bench() { bench_train 100 --no-breakdown "$@"; }  # the headline figure only
 BT() { quick_bench --out $OUT/bench.jsonl "$@"; }
-BEST="model.shared_trunk=True model.compute_dtype=bfloat16"
-FAST="$BEST ppo.num_envs=4096 ppo.unroll_length=4"  # the same 16,384 samples per iteration
 if [ "${SKIP_BENCH:-0}" != 1 ] && [ ! -f runs/g16/$MODE.done ]; then
  case $MODE in
  levers)
@@ -142,54 +196,8 @@ queue() {  # NAME ARGS...
   finished $dir && export_run --actor-only $dir $OUT/${name}_policy.tar.gz || export_run $dir $OUT/$name.tar.gz
   finished $dir && { eval_finished $name; return 0; }
 }
-# QUEUE picks the runs. The default is the unfinished ones: shared, transformer and bf16 finished
-# in sessions 11 and 29, fast, tvision and mvision in session 32, seeds_bf16 and nowalls in session
-# 33, paper_s1, paper_s2 and frames8 in session 47, frames16 and frames8_s1 in session 48,
-# frames8_s2 and emptystart in session 50, and on
-# a fresh machine with nothing carried, naming them would retrain them. Each left fits one call
-# (frames16, ~513 s of training on an H100, fitted one on an H200: 456 s).
-for name in ${QUEUE:-transformer_s2 emptystart_s1}; do
-  case $name in
-    shared) queue shared --model ssd_mamba2 model.shared_trunk=True || break ;;
-    transformer) queue transformer --model transformer model.fused_actor_critic=True || break ;;
-    bf16) queue bf16 --model ssd_mamba2 $BEST || break ;;
-    fast) queue fast --model ssd_mamba2 $FAST || break ;;
-    tvision) queue tvision --model transformer_vision model.fused_actor_critic=True || break ;;
-    mvision) queue mvision --model mamba2_vision model.fused_actor_critic=True || break ;;
-    # Seeds 1-2 beside the seed-0 runs already done (3 per setting), for the shared trunk vs two
-    # networks question. A run must finish within one session, since an export with its learner
-    # is too big to carry to a fresh machine (done: seeds_bf16, session 33). The paper setting's
-    # seeds run one per program: config.validate refuses vmapped seeds of the fused pair (they
-    # crash XLA:CPU), one seed fused is the faster loop, and each fits one call.
-    # tests/test_gpu_queue.py resolves every entry's arguments, so none can spend a call on a refusal.
-    seeds_bf16) queue seeds_bf16 --model ssd_mamba2 $BEST --seed 1 --num-seeds 2 || break ;;
-    paper_s1) queue paper_s1 --model ssd_mamba2 model.fused_actor_critic=True --seed 1 || break ;;
-    paper_s2) queue paper_s2 --model ssd_mamba2 model.fused_actor_critic=True --seed 2 || break ;;
-    # Experiment 3's longer stacks, one seed each beside the 4-frame seed 0 (evaluate on thin,
-    # rugged and sphere: EVAL="thin rugged sphere").
-    frames8) queue frames8 --model ssd_mamba2 model.fused_actor_critic=True --frames 8 || break ;;
-    frames16) queue frames16 --model ssd_mamba2 model.fused_actor_critic=True --frames 16 || break ;;
-    # Seeds 1-2 at 8 frames (session 47: seed 0 walked 20.1 m on thin against 13.3 +/- 1.8 m for
-    # the three 4-frame seeds; one seed cannot show it).
-    frames8_s1) queue frames8_s1 --model ssd_mamba2 model.fused_actor_critic=True --frames 8 --seed 1 || break ;;
-    frames8_s2) queue frames8_s2 --model ssd_mamba2 model.fused_actor_critic=True --frames 8 --seed 2 || break ;;
-    # `thin` without its side walls: on `flat` the thin-trained SSD-Mamba2 policies stop or walk
-    # backwards, and put the walls back and they walk forward (session 32). Does a policy trained
-    # without them walk forward by itself, and still as far on `thin`?
-    nowalls) queue nowalls --model ssd_mamba2 model.fused_actor_critic=True env.scene.wall_y=0.0 || break ;;
-    # The second remedy (session 33: trained without walls, it walks forward on flat but only 8.4 m
-    # on thin): keep the walls, start the curriculum with no pillars (the default starts at 0.2).
-    emptystart) queue emptystart --model ssd_mamba2 model.fused_actor_critic=True env.curriculum.start_density=0.0 || break ;;
-    # Seeds 1-2 of the Transformer Proprio-Vision baseline (fused, as its seed 0): its one seed
-    # leads every SSD-Mamba2 seed in training (18.3 m over the last 3 M steps against 10.8-13.8 m),
-    # experiment 1's headline comparison, and one seed cannot rank the two (~6 min each on an H200).
-    transformer_s1) queue transformer_s1 --model transformer model.fused_actor_critic=True --seed 1 || break ;;
-    transformer_s2) queue transformer_s2 --model transformer model.fused_actor_critic=True --seed 2 || break ;;
-    # Seed 1 of the curriculum from empty layouts (session 50: seed 0 walked 19 m on thin's first
-    # layout set, the paper setting's seed 0 15.5 m).
-    emptystart_s1) queue emptystart_s1 --model ssd_mamba2 model.fused_actor_critic=True env.curriculum.start_density=0.0 --seed 1 || break ;;
-    none) ;;
-    *) echo "error: unknown QUEUE entry '$name'; valid: shared, transformer, bf16, fast, tvision, mvision, seeds_bf16, nowalls, paper_s1, paper_s2, frames8, frames16, frames8_s1, frames8_s2, emptystart, transformer_s1, transformer_s2, emptystart_s1, none"; break ;;
-  esac
+for name in $QUEUE; do
+  args=$(entry_args $name) || break
+  [ $name = none ] || queue $name $args || break
 done
 ls -la $OUT; echo "elapsed ${SECONDS}s"
