@@ -12,9 +12,10 @@ PY=${PY:-.venv/bin/python}
 [ -x "$PY" ] || PY=python3
 DIR=experiments/results/thin_training_24m
 
-SSD="--pool ssd_mamba2_3_seeds=ssd_mamba2,ssd_mamba2_seed1,ssd_mamba2_seed2"
+SSD="--pool ssd_mamba2_4_seeds=ssd_mamba2,ssd_mamba2_seed1,ssd_mamba2_seed2,ssd_mamba2_seed3"
 FRAMES8="--pool ssd_mamba2_frames8_3_seeds=ssd_mamba2_frames8,ssd_mamba2_frames8_seed1,ssd_mamba2_frames8_seed2"
-TRANSFORMER="--pool transformer_2_seeds=transformer,transformer_seed1"
+TRANSFORMER="--pool transformer_3_seeds=transformer,transformer_seed1,transformer_seed2"
+EMPTY="--pool ssd_mamba2_emptystart_2_seeds=ssd_mamba2_emptystart,ssd_mamba2_emptystart_seed1"  # thin, rugged, sphere, flat, no walls only
 BF16="--pool ssd_mamba2_shared_bf16_3_seeds=ssd_mamba2_shared_bf16,ssd_mamba2_shared_bf16_seeds1-2"
 POOLS="$FRAMES8 $TRANSFORMER"  # after $SSD (and $BF16 where it fits), in this order
 
@@ -22,14 +23,18 @@ three() { echo "$1+$1_layouts1+$1_layouts2"; }  # one policy's episodes over the
 table() { "$PY" experiments/results_table.py "$DIR" "$@" > /dev/null; echo "  ${*:1:2}"; }
 
 echo "64-episode tables (one layout set):"
-table --eval thin_cpu,thin --name thin_cpu --plot $SSD $BF16 $POOLS
-for scene in rugged sphere flat; do table --eval ${scene}_cpu --plot $SSD $BF16 $POOLS; done
+table --eval thin_cpu,thin --name thin_cpu --plot $SSD $BF16 $POOLS $EMPTY
+for scene in rugged sphere flat; do table --eval ${scene}_cpu --plot $SSD $BF16 $POOLS $EMPTY; done
 for eval in moving_cpu thin_dr_cpu; do table --eval $eval --plot $SSD $POOLS; done
 # the walls probe over seeds (the 8-frame seeds were not run on these)
-for eval in flat_walls_cpu thin_no_walls_cpu; do table --eval $eval --plot $SSD $TRANSFORMER; done
+table --eval flat_walls_cpu --plot $SSD $TRANSFORMER
+table --eval thin_no_walls_cpu --plot $SSD $TRANSFORMER $EMPTY
 
 echo "three layout sets pooled:"
-for eval in thin_cpu rugged_cpu sphere_cpu moving_cpu thin_dr_cpu thin_lat_cpu; do
+for eval in thin_cpu rugged_cpu sphere_cpu; do
+  table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS $EMPTY
+done
+for eval in moving_cpu thin_dr_cpu thin_lat_cpu; do
   table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS
 done
 for eval in rugged_lat_cpu sphere_lat_cpu; do table --eval "$(three $eval)" --name ${eval}_3_layouts $SSD $POOLS; done
@@ -49,5 +54,5 @@ echo "nominal against full randomisation on rugged, per run:"
 echo "  rugged_dr_change_cpu"
 
 echo "learning curves and steps to threshold:"
-"$PY" experiments/sample_efficiency.py --runs "$DIR" --out "$DIR" $SSD $BF16 $POOLS > /dev/null
+"$PY" experiments/sample_efficiency.py --runs "$DIR" --out "$DIR" $SSD $BF16 $POOLS $EMPTY > /dev/null
 echo "  {return,distance,collisions}_vs_steps.png, steps_to_threshold.md"
