@@ -19,6 +19,10 @@ import pytest
 from mjx_quad import train
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "experiments"))
+
+import common  # noqa: E402  experiments/common: the pool check every seed-pooled table runs
+
 SCRIPT = ROOT / "experiments" / "gpu" / "session16.sh"
 RUNS = ROOT / "experiments" / "results" / "thin_training_24m"
 # each seeded setting's committed seed-0 run, trained before SETTING_sN entries existed
@@ -79,9 +83,6 @@ def test_each_queue_entry_resolves_to_a_valid_run_config(entry):
 
 @pytest.mark.parametrize("setting", sorted(SEED0_RUN))
 def test_each_seeded_setting_s_seeds_pool_with_its_committed_seed_0_run(setting):
-    sys.path.insert(0, str(ROOT / "experiments"))
-    import common  # experiments/common: the pool check every seed-pooled table runs
-
     seed0 = common.finished_run_config(RUNS, RUNS / SEED0_RUN[setting])
     seeds = {f"{setting}_s{n}": resolved(f"{setting}_s{n}") for n in range(1, 10)}
     assert [c.train.seed for c in seeds.values()] == list(range(1, 10))
@@ -91,9 +92,6 @@ def test_each_seeded_setting_s_seeds_pool_with_its_committed_seed_0_run(setting)
 
 
 def test_a_seed_that_differs_from_its_setting_is_refused_by_the_pool_check():
-    sys.path.insert(0, str(ROOT / "experiments"))
-    import common
-
     paper0 = common.finished_run_config(RUNS, RUNS / "ssd_mamba2")
     with pytest.raises(common.UsageError, match="different settings"):
         common.check_one_setting({"ssd_mamba2": paper0, "frames8_s1": resolved("frames8_s1")}, "mixed")

@@ -33,9 +33,8 @@ def test_the_script_parses_and_names_its_pools():
 @pytest.mark.parametrize("label", sorted(POOLS))
 def test_each_pool_is_one_setting_with_distinct_seeds_as_many_as_its_label_says(label):
     members = POOLS[label]
-    common.check_pools([(label, members)], RESULTS, RUNS)  # each named run exists; one setting
+    # each named run exists, once; one setting; no seed in common (the tables' own check)
+    common.check_pools([(label, members)], RESULTS, RUNS)
     configs = {run: common.finished_run_config(RESULTS, RESULTS / run) for run in members}
-    assert len(set(members)) == len(members), (label, members)
-    common.check_distinct_seeds(configs, f"--pool {label}")  # no seed counted twice
     count = re.search(r"_(\d+)_seeds$", label)
     assert count and int(count.group(1)) == common.total_seeds(configs), (label, common.total_seeds(configs))
