@@ -25,20 +25,17 @@ table() { "$PY" experiments/results_table.py "$DIR" "$@" > /dev/null; echo "  ${
 echo "64-episode tables (one layout set):"
 table --eval thin_cpu,thin --name thin_cpu --plot $SSD $BF16 $POOLS $EMPTY
 for scene in rugged sphere flat; do table --eval ${scene}_cpu --plot $SSD $BF16 $POOLS $EMPTY; done
-for eval in moving_cpu thin_dr_cpu; do table --eval $eval --plot $SSD $POOLS; done
-# the walls probe over seeds
-table --eval flat_walls_cpu --plot $SSD $POOLS
-table --eval thin_no_walls_cpu --plot $SSD $POOLS $EMPTY
+for eval in moving_cpu thin_dr_cpu flat_walls_cpu; do table --eval $eval --plot $SSD $POOLS; done
+table --eval thin_no_walls_cpu --plot $SSD $POOLS $EMPTY  # the walls probe: the empty-start seeds have it
 
 echo "three layout sets pooled:"
 for eval in thin_cpu rugged_cpu sphere_cpu; do
   table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS $EMPTY
 done
-for eval in moving_cpu thin_dr_cpu thin_lat_cpu; do
+for eval in moving_cpu thin_dr_cpu thin_lat_cpu rugged_dr_cpu; do
   table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS
 done
 for eval in rugged_lat_cpu sphere_lat_cpu; do table --eval "$(three $eval)" --name ${eval}_3_layouts $SSD $POOLS; done
-table --eval "$(three rugged_dr_cpu)" --name rugged_dr_cpu_3_layouts --plot $SSD $POOLS
 
 echo "nominal against latency, per run:"
 for scene in thin rugged sphere; do
