@@ -12,12 +12,19 @@ PY=${PY:-.venv/bin/python}
 [ -x "$PY" ] || PY=python3
 DIR=experiments/results/thin_training_24m
 
-SSD="--pool ssd_mamba2_4_seeds=ssd_mamba2,ssd_mamba2_seed1,ssd_mamba2_seed2,ssd_mamba2_seed3"
+SSD="--pool ssd_mamba2_6_seeds=ssd_mamba2,ssd_mamba2_seed1,ssd_mamba2_seed2,ssd_mamba2_seed3,ssd_mamba2_seed4,ssd_mamba2_seed5"
 FRAMES8="--pool ssd_mamba2_frames8_3_seeds=ssd_mamba2_frames8,ssd_mamba2_frames8_seed1,ssd_mamba2_frames8_seed2"
-TRANSFORMER="--pool transformer_3_seeds=transformer,transformer_seed1,transformer_seed2"
+TRANSFORMER="--pool transformer_4_seeds=transformer,transformer_seed1,transformer_seed2,transformer_seed3"
+# Session 54's seeds (ssd_mamba2_seed4, ssd_mamba2_seed5, transformer_seed3) have the nominal, flat
+# and walls-probe evaluations so far, and moving pillars on the first layout set; the other
+# moving-pillar and the randomisation tables keep the seeds before them until theirs are run (a
+# pool joins a table only where all its runs have its files).
+SSD_S0_3="--pool ssd_mamba2_4_seeds=ssd_mamba2,ssd_mamba2_seed1,ssd_mamba2_seed2,ssd_mamba2_seed3"
+TRANSFORMER_S0_2="--pool transformer_3_seeds=transformer,transformer_seed1,transformer_seed2"
 EMPTY="--pool ssd_mamba2_emptystart_2_seeds=ssd_mamba2_emptystart,ssd_mamba2_emptystart_seed1"  # thin, rugged, sphere, flat, no walls only
 BF16="--pool ssd_mamba2_shared_bf16_3_seeds=ssd_mamba2_shared_bf16,ssd_mamba2_shared_bf16_seeds1-2"
 POOLS="$FRAMES8 $TRANSFORMER"  # after $SSD (and $BF16 where it fits), in this order
+POOLS_S0_3="$SSD_S0_3 $FRAMES8 $TRANSFORMER_S0_2"  # the same, of the seeds before session 54
 
 three() { echo "$1+$1_layouts1+$1_layouts2"; }  # one policy's episodes over the three layout sets
 table() { "$PY" experiments/results_table.py "$DIR" "$@" > /dev/null; echo "  ${*:1:2}"; }
@@ -25,7 +32,8 @@ table() { "$PY" experiments/results_table.py "$DIR" "$@" > /dev/null; echo "  ${
 echo "64-episode tables (one layout set):"
 table --eval thin_cpu,thin --name thin_cpu --plot $SSD $BF16 $POOLS $EMPTY
 for scene in rugged sphere flat; do table --eval ${scene}_cpu --plot $SSD $BF16 $POOLS $EMPTY; done
-for eval in moving_cpu thin_dr_cpu flat_walls_cpu; do table --eval $eval --plot $SSD $POOLS; done
+for eval in flat_walls_cpu moving_cpu; do table --eval $eval --plot $SSD $POOLS; done
+table --eval thin_dr_cpu --plot $POOLS_S0_3
 table --eval thin_no_walls_cpu --plot $SSD $POOLS $EMPTY  # the walls probe: the empty-start seeds have it
 
 echo "three layout sets pooled:"
@@ -33,9 +41,9 @@ for eval in thin_cpu rugged_cpu sphere_cpu; do
   table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS $EMPTY
 done
 for eval in moving_cpu thin_dr_cpu thin_lat_cpu rugged_dr_cpu; do
-  table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS
+  table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $POOLS_S0_3
 done
-for eval in rugged_lat_cpu sphere_lat_cpu; do table --eval "$(three $eval)" --name ${eval}_3_layouts $SSD $POOLS; done
+for eval in rugged_lat_cpu sphere_lat_cpu; do table --eval "$(three $eval)" --name ${eval}_3_layouts $POOLS_S0_3; done
 
 echo "nominal against latency, per run:"
 for scene in thin rugged sphere; do
