@@ -14,14 +14,25 @@ episodes, overrides). Rows of runs without
 any of the files are left out and listed. A name A+B pools the episodes of eval_A.json and
 eval_B.json (one policy on other layouts: `evaluate --eval-seed`) into one row. The table goes to
 RUNS/<first --eval name>.{md,csv} (--out DIR and --name NAME to change it).
+
+--compare A,B (rows: run names or --pool labels, each of two seeds or more) adds
+RUNS/<name>_compare.{md,csv}: per paper metric, B's mean over seed means minus A's, and Welch's
+unequal-variance t test of it (t, Welch-Satterthwaite degrees of freedom, two-sided p), the seed
+means taken as the samples; the tables' spread (+/-) stays the population std of the seed means.
+
+    python experiments/results_table.py experiments/results/thin_training_24m --eval thin_cpu \
+        --pool ssd=ssd_mamba2,ssd_mamba2_seed1 --pool tf=transformer,transformer_seed1 --compare ssd,tf
 """
 
 from __future__ import annotations
 
+import argparse
 import json
+import math
 import textwrap
 from pathlib import Path
 
+import numpy as np
 from common import (
     RESULTS,
     check_plain_name,
@@ -45,6 +56,51 @@ HEADER = ["run", "seeds x episodes", "Return", "Collision Times", "Distance Move
 SAME_EVALUATION = ("env", "episodes", "steps", "deterministic", "randomize", "randomize_only", "scene_overrides",
                    "eval_seed")  # fmt: skip
 BEFORE_FIELD = {"randomize_only": None, "scene_overrides": [], "eval_seed": 1234}  # evaluate's default seed of the layouts
+COMPARE_HEADER = ["A", "B", "metric", "seeds A", "seeds B", "A: mean +/- std", "B: mean +/- std", "B - A", "Welch t", "df", "p (two-sided)"]
+COMPARED_METRICS = (("return", "Return"), ("collision_times", "Collision Times"), ("distance", "Distance Moved (m)"))
+
+
+def compare_spec(text: str) -> tuple[str, str]:
+    """argparse type of --compare: 'A,B' -> ('A', 'B'), two different row labels."""
+    a, sep, b = text.partition(",")
+    if not sep or not a or not b or "," in b or a == b:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected A,B (two different rows: run names or --pool labels)")
+    return a, b
+
+
+def welch_test(a: list[float], b: list[float]) -> tuple[float, float, float] | None:
+    """Welch's t test of mean(b) - mean(a) for samples of unequal variance: (t, Welch-Satterthwaite
+    degrees of freedom, two-sided p), or None when both samples are constant. Each needs two values."""
+    va, vb = np.var(a, ddof=1) / len(a), np.var(b, ddof=1) / len(b)  # squared standard errors
+    if va + vb == 0.0:
+        return None
+    t = (np.mean(b) - np.mean(a)) / math.sqrt(va + vb)
+    df = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1))
+    return float(t), float(df), two_sided_p(t, df)
+
+
+def two_sided_p(t: float, df: float) -> float:
+    """P(|T| >= |t|) for Student's t with `df` degrees of freedom."""
+    from jax.scipy.special import betainc  # lazily, as every experiment imports mjx_quad
+
+    # = I_x(df/2, 1/2) at x = df / (df + t^2), the regularised incomplete beta function.
+    return float(betainc(df / 2, 0.5, df / (df + t * t)))
+
+
+def compare_rows(a: str, b: str, per_seed_a: list[dict], per_seed_b: list[dict]) -> list[list]:
+    """The --compare rows of rows `a` and `b` (their per-seed statistics), one per paper metric."""
+    rows = []
+    for key, metric in COMPARED_METRICS:
+        xa, xb = ([p[key]["mean"] for p in ps] for ps in (per_seed_a, per_seed_b))
+        cells = [a, b, metric, len(xa), len(xb)]
+        if None in xa or None in xb:  # a seed without the metric (no colliding episode)
+            rows.append(cells + ["--"] * 6)
+            continue
+        test = welch_test(xa, xb)
+        rows.append(cells + [f"{np.mean(xa):.2f} +/- {np.std(xa):.2f}", f"{np.mean(xb):.2f} +/- {np.std(xb):.2f}",
+                             f"{np.mean(xb) - np.mean(xa):+.2f}",
+                             *(["--"] * 3 if test is None else [f"{test[0]:+.2f}", f"{test[1]:.1f}", f"{test[2]:.2g}"])])  # fmt: skip
+    return rows
 
 
 def read_evaluation(path: Path) -> dict:
@@ -147,6 +203,8 @@ def main(argv=None) -> Path:
     p.add_argument("--pool", type=pool_spec, action="append", default=[], help="LABEL=RUN,RUN,...: one row over their seeds")
     p.add_argument("--name", default=None, help="table file name (default: the first --eval name)")
     p.add_argument("--plot", action="store_true", help="also <name>.png: each row's distance as a bar, +/- its std")
+    p.add_argument("--compare", type=compare_spec, action="append", default=[],
+                   help="A,B (rows of two seeds or more): also <name>_compare.{md,csv}, B - A and Welch's t test")  # fmt: skip
     args = p.parse_args(argv)
     runs = runs_folder(args.runs)
     names = [n for n in args.eval.split(",") if n]
@@ -161,19 +219,26 @@ def main(argv=None) -> Path:
     out = output_dir(args.out, RESULTS / "tables") if args.out else runs
     found = {d.name: d for d in sorted(runs.iterdir()) if d.is_dir() and is_run(d)}
     check_pools(args.pool, runs, found)  # before anything is read or written
+    labels = [*found, *(label for label, _ in args.pool)]
+    for pair in args.compare:
+        for label in pair:
+            if label not in labels:
+                fail(f"--compare {','.join(pair)}: no row {label!r}; rows: {', '.join(labels)}")
 
     evaluations = {name: load_evaluation(run, choices) for name, run in found.items()}
     rows, missing = [], [name for name, e in evaluations.items() if e is None]
     distances = []  # (label, distance {"mean", "std"}, seeds) per row, for --plot
+    compared = {}  # label -> (per-seed statistics, one evaluation of the row), for --compare
 
-    def add_row(label: str, per_seed: list[dict], episodes: int, file: str) -> None:
+    def add_row(label: str, per_seed: list[dict], episodes: int, file: str, evaluation: dict) -> None:
+        compared[label.strip("*")] = per_seed, evaluation
         summary = summary_over_seeds(per_seed)
         rows.append(row(label, summary, len(per_seed), episodes, file))
         distances.append((label.strip("*"), summary["distance"], len(per_seed)))
 
     for name, e in evaluations.items():
         if e is not None:
-            add_row(name, e[1]["per_seed"], e[1]["episodes"], e[0])
+            add_row(name, e[1]["per_seed"], e[1]["episodes"], e[0], e[1])
     for label, members in args.pool:
         got = {m: evaluations[m] for m in members}
         for m, e in got.items():
@@ -185,11 +250,25 @@ def main(argv=None) -> Path:
                 k, a, b = differ
                 fail(f"--pool {label}: {first} and {m} were evaluated differently ({k}={a!r} vs {b!r})")
         per_seed = [s for m in members for s in got[m][1]["per_seed"]]
-        add_row(f"**{label}**", per_seed, got[first][1]["episodes"], " + ".join(got[m][0] for m in members))
+        add_row(f"**{label}**", per_seed, got[first][1]["episodes"], " + ".join(got[m][0] for m in members), got[first][1])
     if not rows:
         fail(f"{runs}: no run has any of eval_{{{','.join(names)}}}.json")
+    comparisons = []
+    for a, b in args.compare:
+        where = f"--compare {a},{b}"
+        for label in (a, b):
+            if label not in compared:
+                fail(f"{where}: {label} has none of eval_{{{','.join(names)}}}.json")
+            if len(compared[label][0]) < 2:
+                fail(f"{where}: {label} is one seed; a t test over seed means needs two or more")
+        if differ := first_difference(compared[a][1], compared[b][1], SAME_EVALUATION):
+            k, va, vb = differ
+            fail(f"{where}: {a} and {b} were evaluated differently ({k}={va!r} vs {vb!r})")
+        comparisons += compare_rows(a, b, compared[a][0], compared[b][0])
     table_name = args.name or names[0]
     write_table(out, table_name, HEADER, rows)
+    if comparisons:
+        write_table(out, f"{table_name}_compare", COMPARE_HEADER, comparisons)
     if args.plot:
         files = " or ".join(" + ".join(f"eval_{part}" for part in parts) for parts in choices)
         plot_distances(distances, out / f"{table_name}.png", f"{runs.name}: {files}")

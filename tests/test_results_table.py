@@ -154,3 +154,46 @@ def test_layouts_pooled_twice_or_evaluated_differently_are_refused(tmp_path, cap
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and named in err, err
     assert not (tmp_path / "t").exists()
+
+
+def test_compare_gives_welchs_t_test_over_seed_means(tmp_path):
+    # Two seeds each, equal variances: Welch's df is exactly 2, where Student's t has the closed-form
+    # tail P(|T| >= t) = 1 - t / sqrt(2 + t^2).
+    make_run(tmp_path, "a", [0.0, 2.0])
+    make_run(tmp_path, "b", [3.0, 5.0], overrides=["train.seed=2"])
+    out = results_table.main([str(tmp_path), "--eval", "thin_cpu", "--compare", "a,b", "--out", str(tmp_path / "t")])
+    lines = (out / "thin_cpu_compare.md").read_text().splitlines()[2:]
+    rows = {c[2]: c for c in ([x.strip() for x in line.split("|")[1:-1]] for line in lines)}
+    t = 3.0 / np.sqrt(1.0 + 1.0)  # (4 - 1) / sqrt(s_a^2/2 + s_b^2/2), both sample variances 2
+    assert rows["Distance Moved (m)"] == ["a", "b", "Distance Moved (m)", "2", "2", "1.00 +/- 1.00", "4.00 +/- 1.00",
+                                          "+3.00", f"+{t:.2f}", "2.0", f"{1 - t / np.sqrt(2 + t * t):.2g}"]  # fmt: skip
+    assert rows["Return"][7:] == ["+30.00", f"+{t:.2f}", "2.0", rows["Distance Moved (m)"][-1]]  # return = 10 x distance
+    assert rows["Collision Times"][5:] == ["5.00 +/- 0.00", "5.00 +/- 0.00", "+0.00", "--", "--", "--"]  # no spread: no test
+
+
+def test_welch_p_matches_the_t_tables():
+    # Six seeds each of equal spread: df = 2 (6 - 1) = 10, whose two-sided 5 % point is t = 2.228139.
+    x = np.arange(6.0)
+    shift = 2.228139 * np.sqrt(2 * np.var(x, ddof=1) / 6)
+    t, df, p = results_table.welch_test(list(x), list(x + shift))
+    assert (round(t, 5), df) == (2.22814, 10.0) and abs(p - 0.05) < 1e-5
+    # Unequal spreads and sizes: the Welch-Satterthwaite df, by hand.
+    t, df, _ = results_table.welch_test([1.0, 2.0, 3.0, 4.0], [2.0, 6.0])  # squared standard errors 5/12 and 4
+    assert np.isclose(t, 1.5 / np.sqrt(5 / 12 + 4)) and np.isclose(df, (5 / 12 + 4) ** 2 / ((5 / 12) ** 2 / 3 + 16))
+
+
+@pytest.mark.parametrize("compare, named", [
+    ("a,zz", "--compare a,zz: no row 'zz'"),
+    ("a,c", "--compare a,c: c is one seed"),
+    ("a,a", "expected A,B (two different rows"),
+    ("a,d", "--compare a,d: a and d were evaluated differently (episodes=8 vs 16)"),
+])  # fmt: skip
+def test_bad_comparisons_are_refused_before_anything_is_written(tmp_path, capsys, compare, named):
+    make_run(tmp_path, "a", [4.0, 5.0])
+    make_run(tmp_path, "c", [6.0], overrides=["train.seed=2"])
+    make_run(tmp_path, "d", [6.0, 7.0], overrides=["train.seed=3"], evaluation={"episodes": 16})
+    with pytest.raises(SystemExit):
+        results_table.main([str(tmp_path), "--eval", "thin_cpu", "--compare", compare, "--out", str(tmp_path / "t")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert named in err[-1] and (len(err) == 1 or err[0].startswith("usage:")), err  # argparse prints its usage first
+    assert not (tmp_path / "t").exists()

@@ -29,7 +29,7 @@
 #  BENCH=pair replaces step 1: the fastest configuration at 4,096 x 4 and at 2,048 x 8, headline
 #     figures only (~200 s), once per machine (runs/g16/pair.done): the 100k target on this card.
 #     Every run is exported when its call ends: $OUT/NAME.tar.gz while unfinished, $OUT/NAME_policy.tar.gz (actor only) once finished.
-#   run: SKIP_BENCH=1 QUEUE="paper_s6 transformer_s4" EVAL=thin TOTAL=585 bash
+#   run: SKIP_BENCH=1 QUEUE="transformer_s5 paper_s8" EVAL=thin TOTAL=585 bash
 #        experiments/gpu/session16.sh, then again on the warm machine (one run per call)
 #   short budget: BENCH=pair QUEUE=none TOTAL=260 (4,096 x 4 and 2,048 x 8 only; TOTAL=170: 4,096 x 4)
 #   experiment 3's cost: BENCH=frames QUEUE=none TOTAL=330 (done in session 46, one H100)
@@ -91,7 +91,7 @@ entry_args() {  # NAME: the train arguments of QUEUE entry NAME (none for none);
 # 48, frames8_s2 and emptystart in session 50, transformer_s1 in 51, transformer_s2, emptystart_s1
 # and paper_s3 in 52, paper_s4, transformer_s3 and paper_s5 in 54; on a fresh machine with nothing
 # carried, naming them would retrain them.
-QUEUE=${QUEUE:-paper_s6 transformer_s4}
+QUEUE=${QUEUE:-transformer_s5 paper_s8}
 # DRY_RUN=1: print "NAME: ARGS" for each QUEUE entry and stop, before any setup; DRY_RUN=list: the
 # names of every entry there is (each seeded setting's seeds 1-9 included).
 if [ "${DRY_RUN:-0}" = list ]; then

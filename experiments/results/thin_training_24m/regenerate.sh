@@ -12,19 +12,24 @@ PY=${PY:-.venv/bin/python}
 [ -x "$PY" ] || PY=python3
 DIR=experiments/results/thin_training_24m
 
-SSD="--pool ssd_mamba2_6_seeds=ssd_mamba2,ssd_mamba2_seed1,ssd_mamba2_seed2,ssd_mamba2_seed3,ssd_mamba2_seed4,ssd_mamba2_seed5"
+SSD="--pool ssd_mamba2_8_seeds=ssd_mamba2,ssd_mamba2_seed1,ssd_mamba2_seed2,ssd_mamba2_seed3,ssd_mamba2_seed4,ssd_mamba2_seed5,ssd_mamba2_seed6,ssd_mamba2_seed7"
 FRAMES8="--pool ssd_mamba2_frames8_3_seeds=ssd_mamba2_frames8,ssd_mamba2_frames8_seed1,ssd_mamba2_frames8_seed2"
-TRANSFORMER="--pool transformer_4_seeds=transformer,transformer_seed1,transformer_seed2,transformer_seed3"
-# Session 54's seeds (ssd_mamba2_seed4, ssd_mamba2_seed5, transformer_seed3) have the nominal, flat
-# and walls-probe evaluations so far, and moving pillars on the first layout set; the other
-# moving-pillar and the randomisation tables keep the seeds before them until theirs are run (a
-# pool joins a table only where all its runs have its files).
+TRANSFORMER="--pool transformer_5_seeds=transformer,transformer_seed1,transformer_seed2,transformer_seed3,transformer_seed4"
+# Sessions 54-55's seeds (ssd_mamba2_seed4-7, transformer_seed3-4) have the nominal, flat and
+# walls-probe and moving-pillar evaluations so far; the randomisation tables keep the seeds
+# before them until theirs are run (a pool joins a table only where all its runs have its files).
 SSD_S0_3="--pool ssd_mamba2_4_seeds=ssd_mamba2,ssd_mamba2_seed1,ssd_mamba2_seed2,ssd_mamba2_seed3"
 TRANSFORMER_S0_2="--pool transformer_3_seeds=transformer,transformer_seed1,transformer_seed2"
 EMPTY="--pool ssd_mamba2_emptystart_2_seeds=ssd_mamba2_emptystart,ssd_mamba2_emptystart_seed1"  # thin, rugged, sphere, flat, no walls only
 BF16="--pool ssd_mamba2_shared_bf16_3_seeds=ssd_mamba2_shared_bf16,ssd_mamba2_shared_bf16_seeds1-2"
 POOLS="$FRAMES8 $TRANSFORMER"  # after $SSD (and $BF16 where it fits), in this order
 POOLS_S0_3="$SSD_S0_3 $FRAMES8 $TRANSFORMER_S0_2"  # the same, of the seeds before session 54
+# Welch's t tests over seed means (TABLE_compare.md): SSD-Mamba2 against the Transformer
+# (experiment 1) and against 8 depth frames (experiment 3).
+label() { local spec=${1#--pool }; echo "${spec%%=*}"; }
+members() { local spec=${1#--pool }; echo "${spec#*=}"; }
+COMPARE="--compare $(label "$SSD"),$(label "$TRANSFORMER") --compare $(label "$SSD"),$(label "$FRAMES8")"
+COMPARE_S0_3="--compare $(label "$SSD_S0_3"),$(label "$TRANSFORMER_S0_2") --compare $(label "$SSD_S0_3"),$(label "$FRAMES8")"
 
 three() { echo "$1+$1_layouts1+$1_layouts2"; }  # one policy's episodes over the three layout sets
 table() { "$PY" experiments/results_table.py "$DIR" "$@" > /dev/null; echo "  ${*:1:2}"; }
@@ -32,18 +37,20 @@ table() { "$PY" experiments/results_table.py "$DIR" "$@" > /dev/null; echo "  ${
 echo "64-episode tables (one layout set):"
 table --eval thin_cpu,thin --name thin_cpu --plot $SSD $BF16 $POOLS $EMPTY
 for scene in rugged sphere flat; do table --eval ${scene}_cpu --plot $SSD $BF16 $POOLS $EMPTY; done
-for eval in flat_walls_cpu moving_cpu; do table --eval $eval --plot $SSD $POOLS; done
+table --eval flat_walls_cpu --plot $SSD $POOLS
+table --eval moving_cpu --plot $SSD $POOLS $COMPARE
 table --eval thin_dr_cpu --plot $POOLS_S0_3
-table --eval thin_no_walls_cpu --plot $SSD $POOLS $EMPTY  # the walls probe: the empty-start seeds have it
+table --eval thin_no_walls_cpu --plot $SSD $POOLS $EMPTY $COMPARE  # the walls probe: the empty-start seeds have it
 
 echo "three layout sets pooled:"
 for eval in thin_cpu rugged_cpu sphere_cpu; do
-  table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS $EMPTY
+  table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS $EMPTY $COMPARE
 done
-for eval in moving_cpu thin_dr_cpu thin_lat_cpu rugged_dr_cpu; do
-  table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $POOLS_S0_3
+table --eval "$(three moving_cpu)" --name moving_cpu_3_layouts --plot $SSD $POOLS $COMPARE
+for eval in thin_dr_cpu thin_lat_cpu rugged_dr_cpu; do
+  table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $POOLS_S0_3 $COMPARE_S0_3
 done
-for eval in rugged_lat_cpu sphere_lat_cpu; do table --eval "$(three $eval)" --name ${eval}_3_layouts $POOLS_S0_3; done
+for eval in rugged_lat_cpu sphere_lat_cpu; do table --eval "$(three $eval)" --name ${eval}_3_layouts $POOLS_S0_3 $COMPARE_S0_3; done
 
 echo "nominal against latency, per run:"
 for scene in thin rugged sphere; do
@@ -57,6 +64,12 @@ echo "nominal against full randomisation on rugged, per run:"
 "$PY" experiments/factor_probe.py "$DIR" --name rugged_dr_change_cpu --plot \
   --condition "nominal=$(three rugged_cpu)" --condition "all=$(three rugged_dr_cpu)" > /dev/null
 echo "  rugged_dr_change_cpu"
+
+echo "the walls probe, per run and group (one-sample t test of the change):"
+"$PY" experiments/paired_change.py "$DIR" --name thin_no_walls_change_cpu --from thin_cpu --to thin_no_walls_cpu \
+  --group "$(label "$SSD")=$(members "$SSD")" --group "$(label "$TRANSFORMER")=$(members "$TRANSFORMER")" \
+  --group "two_network_ssd_mamba2_with_walls=$(members "$SSD"),$(members "$FRAMES8"),ssd_mamba2_frames16,$(members "$EMPTY")" > /dev/null
+echo "  thin_no_walls_change_cpu"
 
 echo "learning curves and steps to threshold:"
 "$PY" experiments/sample_efficiency.py --runs "$DIR" --out "$DIR" $SSD $BF16 $POOLS $EMPTY > /dev/null
