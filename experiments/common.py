@@ -177,14 +177,19 @@ def check_pools(pools: list[tuple[str, list[str]]], runs: Path, available) -> No
     (run folders in `runs`), named once, and each pool's runs are one setting with no seed in
     common (else a seed would count twice in the pooled row)."""
     for label, members in pools:
-        for i, m in enumerate(members):
-            if m not in available:
-                fail(f"--pool {label}: no run {m!r} in {runs}; runs there: {', '.join(available)}")
-            if m in members[:i]:
-                fail(f"--pool {label}: run {m!r} is named twice; each run's seeds pool once")
+        check_members(f"--pool {label}", members, runs, available)
         configs = {m: finished_run_config(runs, runs / m) for m in members}
         check_one_setting(configs, f"--pool {label}")
         check_distinct_seeds(configs, f"--pool {label}")
+
+
+def check_members(where: str, members: list[str], runs: Path, available) -> None:
+    """Every run of a --pool or --group is one of `available` (run folders in `runs`), named once."""
+    for i, m in enumerate(members):
+        if m not in available:
+            fail(f"{where}: no run {m!r} in {runs}; runs there: {', '.join(available)}")
+        if m in members[:i]:
+            fail(f"{where}: run {m!r} is named twice; each run's seeds pool once")
 
 
 def pool_spec(text: str) -> tuple[str, list[str]]:

@@ -21,7 +21,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from common import check_plain_name, fail, is_run, output_dir, parser, pool_spec, runs_folder, write_table
+from common import check_members, check_plain_name, fail, is_run, output_dir, parser, pool_spec, runs_folder, write_table
 from results_table import SAME_EVALUATION, evaluation_field, load_evaluation, two_sided_p
 
 HEADER = ["group", "runs", "from: m", "to: m", "change per run: m", "change: mean +/- std", "runs that lose",
@@ -71,11 +71,7 @@ def main(argv=None) -> Path:
     check_plain_name("--name", args.name)
     found = {d.name: d for d in sorted(runs.iterdir()) if d.is_dir() and is_run(d)}
     for label, members in args.group:
-        for i, m in enumerate(members):
-            if m not in found:
-                fail(f"--group {label}: no run {m!r} in {runs}; runs there: {', '.join(found)}")
-            if m in members[:i]:
-                fail(f"--group {label}: run {m!r} is named twice")
+        check_members(f"--group {label}", members, runs, found)
     out = output_dir(args.out, runs)
 
     pairs, difference = {}, None  # run -> [(from, to)] per seed; how --from and --to differ

@@ -38,6 +38,7 @@ from common import (
     check_plain_name,
     check_pools,
     fail,
+    fmt,
     is_run,
     output_dir,
     parser,
@@ -97,7 +98,7 @@ def compare_rows(a: str, b: str, per_seed_a: list[dict], per_seed_b: list[dict])
             rows.append(cells + ["--"] * 6)
             continue
         test = welch_test(xa, xb)
-        rows.append(cells + [f"{np.mean(xa):.2f} +/- {np.std(xa):.2f}", f"{np.mean(xb):.2f} +/- {np.std(xb):.2f}",
+        rows.append(cells + [fmt((np.mean(xa), np.std(xa))), fmt((np.mean(xb), np.std(xb))),
                              f"{np.mean(xb) - np.mean(xa):+.2f}",
                              *(["--"] * 3 if test is None else [f"{test[0]:+.2f}", f"{test[1]:.1f}", f"{test[2]:.2g}"])])  # fmt: skip
     return rows

@@ -28,8 +28,9 @@ POOLS_S0_3="$SSD_S0_3 $FRAMES8 $TRANSFORMER_S0_2"  # the same, of the seeds befo
 # (experiment 1) and against 8 depth frames (experiment 3).
 label() { local spec=${1#--pool }; echo "${spec%%=*}"; }
 members() { local spec=${1#--pool }; echo "${spec#*=}"; }
-COMPARE="--compare $(label "$SSD"),$(label "$TRANSFORMER") --compare $(label "$SSD"),$(label "$FRAMES8")"
-COMPARE_S0_3="--compare $(label "$SSD_S0_3"),$(label "$TRANSFORMER_S0_2") --compare $(label "$SSD_S0_3"),$(label "$FRAMES8")"
+against() { echo "--compare $(label "$1"),$(label "$2") --compare $(label "$1"),$(label "$3")"; }  # SSD TRANSFORMER FRAMES8
+COMPARE=$(against "$SSD" "$TRANSFORMER" "$FRAMES8")
+COMPARE_S0_3=$(against "$SSD_S0_3" "$TRANSFORMER_S0_2" "$FRAMES8")
 
 three() { echo "$1+$1_layouts1+$1_layouts2"; }  # one policy's episodes over the three layout sets
 table() { "$PY" experiments/results_table.py "$DIR" "$@" > /dev/null; echo "  ${*:1:2}"; }
