@@ -12,7 +12,8 @@ without its side walls, over policies of several settings.
 eval_A.json and eval_B.json). Unlike a --pool, a group may hold runs of different settings (it asks
 how policies respond, not how one setting scores), but every run must have both files, and the two
 must differ alike in every run (the table's first line says how). A run of several seeds pairs its
-seeds in order. The table goes to RUNS/<--name>.{md,csv} (--out DIR to change the folder).
+seeds in order. The table goes to RUNS/<--name>.{md,csv} (--out DIR to change the folder); --plot
+also draws <--name>.png: each group's per-run changes as dots and their mean +/- one standard error.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import common
 import numpy as np
 from common import check_members, check_plain_name, fail, is_run, output_dir, parser, pool_spec, runs_folder, write_table
 from results_table import SAME_EVALUATION, evaluation_field, load_evaluation, two_sided_p
@@ -55,6 +57,34 @@ def group_row(label: str, pairs: list[tuple[float, float]]) -> list:
     return cells + [f"{t:+.2f}", len(change) - 1, f"{two_sided_p(t, len(change) - 1):.2g}"]
 
 
+def short(name: str) -> str:
+    """An evaluation name for a title: 'A+B+C' as 'A (+2 pooled)'."""
+    first, *rest = name.split("+")
+    return f"{first} (+{len(rest)} pooled)" if rest else first
+
+
+def plot(groups: list[tuple[str, list[tuple[float, float]], str]], path: Path, title: str) -> None:
+    """One row per group (first on top): each run's change as a dot, the mean +/- one standard error
+    of it as a bar, p in the row's label."""
+    plt = common.pyplot()
+    fig, ax = plt.subplots(figsize=(9.5, 0.55 * len(groups) + 1.5))
+    for i, (_, pairs, _) in enumerate(groups):
+        y = len(groups) - 1 - i
+        change = np.array([b - a for a, b in pairs])
+        # spread the dots over the row's height in run order, so equal changes do not hide each other
+        offsets = np.linspace(-0.22, 0.22, len(change)) if len(change) > 1 else np.zeros(1)
+        ax.scatter(change, y + offsets, s=18, color=f"C{i}", alpha=0.75, zorder=3)
+        se = change.std(ddof=1) / math.sqrt(len(change)) if len(change) > 1 else 0.0
+        ax.errorbar(change.mean(), y, xerr=se, fmt="D", color="black", ms=5, capsize=4, zorder=4)
+    ax.axvline(0.0, color="grey", lw=1)
+    ax.set_yticks(range(len(groups))[::-1], [f"{label} (p {p})" if p != "--" else label for label, _, p in groups])
+    ax.set_ylim(-0.6, len(groups) - 0.4)
+    ax.set_xlabel("change in distance moved (m), a dot per run; black: mean +/- one standard error")
+    ax.set_title(title, fontsize=10)
+    ax.grid(axis="x", alpha=0.3)
+    common.save_figure(fig, path)
+
+
 def main(argv=None) -> Path:
     p = parser(__doc__)
     p.add_argument("runs", help="folder of run folders (config.json, summary.json, eval_*.json)")
@@ -62,6 +92,7 @@ def main(argv=None) -> Path:
     p.add_argument("--to", dest="after", required=True, help="the evaluation changed to")
     p.add_argument("--group", type=pool_spec, action="append", required=True, help="LABEL=RUN,RUN,...: one row over their changes")
     p.add_argument("--name", required=True, help="table file name")
+    p.add_argument("--plot", action="store_true", help="also <name>.png: each group's per-run changes and their mean")
     args = p.parse_args(argv)
     runs = runs_folder(args.runs)
     choices = [[name.split("+")] for name in (args.before, args.after)]
@@ -88,10 +119,14 @@ def main(argv=None) -> Path:
             fail(f"{run}: --from and --to differ in {differs or 'nothing'}, in {first} in {difference or 'nothing'}; "
                  "they must differ alike")  # fmt: skip
         pairs[run] = run_changes(found[run], evaluations)
-    rows = [group_row(label, [p for m in members for p in pairs[m]]) for label, members in args.group]
+    grouped = [(label, [p for m in members for p in pairs[m]]) for label, members in args.group]
+    rows = [group_row(label, group_pairs) for label, group_pairs in grouped]
     how = "; ".join(f"{k} {a!r} -> {b!r}" for k, (a, b) in difference.items())
     print(f"{args.before} -> {args.after}: they differ in {how or 'nothing'}")
     write_table(out, args.name, HEADER, rows)
+    if args.plot:
+        groups = [(label, group_pairs, row[-1]) for (label, group_pairs), row in zip(grouped, rows)]
+        plot(groups, out / f"{args.name}.png", f"{short(args.before)} -> {short(args.after)}")
     return out
 
 

@@ -77,3 +77,19 @@ def test_bad_input_is_refused_before_anything_is_written(tmp_path, capsys, make_
     err = capsys.readouterr().err.strip()
     assert named in err and len(err.splitlines()) == 1, err
     assert not (tmp_path / "t").exists()
+
+
+def test_plot_draws_each_groups_changes_only_when_asked(tmp_path):
+    make_run(tmp_path, "a", 0, 10.0, 9.0)
+    make_run(tmp_path, "b", 1, 10.0, 10.0)
+    make_run(tmp_path, "c", 2, 10.0, 7.0)
+    out = run_probe(tmp_path, "ac=a,c", "bb=b,c")
+    assert sorted(p.name for p in out.iterdir()) == ["w.csv", "w.md"]
+    table = (out / "w.md").read_text()
+    argv = [str(tmp_path), "--from", "thin_cpu", "--to", "thin_no_walls_cpu", "--name", "w", "--out", str(tmp_path / "t"), "--plot"]
+    paired_change.main(argv + ["--group", "ac=a,c", "--group", "bb=b,c"])
+    assert (out / "w.md").read_text() == table  # the table is the same with or without the figure
+    from matplotlib.image import imread
+
+    image = imread(out / "w.png")  # a readable PNG with something drawn on it
+    assert image.ndim == 3 and image.shape[0] > 100 and image[..., :3].std() > 0.05

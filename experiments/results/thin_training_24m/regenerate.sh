@@ -15,22 +15,15 @@ DIR=experiments/results/thin_training_24m
 SSD="--pool ssd_mamba2_8_seeds=ssd_mamba2,ssd_mamba2_seed1,ssd_mamba2_seed2,ssd_mamba2_seed3,ssd_mamba2_seed4,ssd_mamba2_seed5,ssd_mamba2_seed6,ssd_mamba2_seed7"
 FRAMES8="--pool ssd_mamba2_frames8_3_seeds=ssd_mamba2_frames8,ssd_mamba2_frames8_seed1,ssd_mamba2_frames8_seed2"
 TRANSFORMER="--pool transformer_5_seeds=transformer,transformer_seed1,transformer_seed2,transformer_seed3,transformer_seed4"
-# Sessions 54-55's seeds (ssd_mamba2_seed4-7, transformer_seed3-4) have the nominal, flat and
-# walls-probe and moving-pillar evaluations so far; the randomisation tables keep the seeds
-# before them until theirs are run (a pool joins a table only where all its runs have its files).
-SSD_S0_3="--pool ssd_mamba2_4_seeds=ssd_mamba2,ssd_mamba2_seed1,ssd_mamba2_seed2,ssd_mamba2_seed3"
-TRANSFORMER_S0_2="--pool transformer_3_seeds=transformer,transformer_seed1,transformer_seed2"
 EMPTY="--pool ssd_mamba2_emptystart_2_seeds=ssd_mamba2_emptystart,ssd_mamba2_emptystart_seed1"  # thin, rugged, sphere, flat, no walls only
 BF16="--pool ssd_mamba2_shared_bf16_3_seeds=ssd_mamba2_shared_bf16,ssd_mamba2_shared_bf16_seeds1-2"
 POOLS="$FRAMES8 $TRANSFORMER"  # after $SSD (and $BF16 where it fits), in this order
-POOLS_S0_3="$SSD_S0_3 $FRAMES8 $TRANSFORMER_S0_2"  # the same, of the seeds before session 54
 # Welch's t tests over seed means (TABLE_compare.md): SSD-Mamba2 against the Transformer
 # (experiment 1) and against 8 depth frames (experiment 3).
 label() { local spec=${1#--pool }; echo "${spec%%=*}"; }
 members() { local spec=${1#--pool }; echo "${spec#*=}"; }
 against() { echo "--compare $(label "$1"),$(label "$2") --compare $(label "$1"),$(label "$3")"; }  # SSD TRANSFORMER FRAMES8
 COMPARE=$(against "$SSD" "$TRANSFORMER" "$FRAMES8")
-COMPARE_S0_3=$(against "$SSD_S0_3" "$TRANSFORMER_S0_2" "$FRAMES8")
 
 three() { echo "$1+$1_layouts1+$1_layouts2"; }  # one policy's episodes over the three layout sets
 table() { "$PY" experiments/results_table.py "$DIR" "$@" > /dev/null; echo "  ${*:1:2}"; }
@@ -40,7 +33,7 @@ table --eval thin_cpu,thin --name thin_cpu --plot $SSD $BF16 $POOLS $EMPTY
 for scene in rugged sphere flat; do table --eval ${scene}_cpu --plot $SSD $BF16 $POOLS $EMPTY; done
 table --eval flat_walls_cpu --plot $SSD $POOLS
 table --eval moving_cpu --plot $SSD $POOLS $COMPARE
-table --eval thin_dr_cpu --plot $POOLS_S0_3
+table --eval thin_dr_cpu --plot $SSD $POOLS $COMPARE
 table --eval thin_no_walls_cpu --plot $SSD $POOLS $EMPTY $COMPARE  # the walls probe: the empty-start seeds have it
 
 echo "three layout sets pooled:"
@@ -48,10 +41,12 @@ for eval in thin_cpu rugged_cpu sphere_cpu; do
   table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS $EMPTY $COMPARE
 done
 table --eval "$(three moving_cpu)" --name moving_cpu_3_layouts --plot $SSD $POOLS $COMPARE
-for eval in thin_dr_cpu thin_lat_cpu rugged_dr_cpu; do
-  table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $POOLS_S0_3 $COMPARE_S0_3
+for eval in thin_dr_cpu thin_lat_cpu; do
+  table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS $COMPARE
 done
-for eval in rugged_lat_cpu sphere_lat_cpu; do table --eval "$(three $eval)" --name ${eval}_3_layouts $POOLS_S0_3 $COMPARE_S0_3; done
+table --eval "$(three sphere_lat_cpu)" --name sphere_lat_cpu_3_layouts $SSD $POOLS $COMPARE
+table --eval "$(three rugged_dr_cpu)" --name rugged_dr_cpu_3_layouts --plot $SSD $POOLS $COMPARE
+table --eval "$(three rugged_lat_cpu)" --name rugged_lat_cpu_3_layouts $SSD $POOLS $COMPARE
 
 echo "nominal against latency, per run:"
 for scene in thin rugged sphere; do
@@ -61,13 +56,29 @@ for scene in thin rugged sphere; do
   echo "  ${scene}_latency_vs_nominal_cpu"
 done
 
+echo "latency (lat) and full randomisation (dr) against nominal, per group (one-sample t test of the change):"
+change() {  # NAME FROM TO: the per-run change from one evaluation (three layout sets) to another
+  "$PY" experiments/paired_change.py "$DIR" --name $1_change_cpu --plot --from "$(three $2)" --to "$(three $3)" \
+    --group "$(label "$SSD")=$(members "$SSD")" --group "$(label "$TRANSFORMER")=$(members "$TRANSFORMER")" \
+    --group "$(label "$FRAMES8")=$(members "$FRAMES8")" \
+    --group "all_three_groups=$(members "$SSD"),$(members "$TRANSFORMER"),$(members "$FRAMES8")" > /dev/null
+  echo "  $1_change_cpu (.md, .csv, .png)"
+}
+change thin_lat thin_cpu thin_lat_cpu
+change thin_dr thin_cpu thin_dr_cpu
+change thin_lat_to_dr thin_lat_cpu thin_dr_cpu  # what the factors other than latency do
+change sphere_lat sphere_cpu sphere_lat_cpu
+change rugged_lat rugged_cpu rugged_lat_cpu
+change rugged_dr_per_group rugged_cpu rugged_dr_cpu  # per run: rugged_dr_change_cpu below
+change rugged_lat_to_dr rugged_lat_cpu rugged_dr_cpu
+
 echo "nominal against full randomisation on rugged, per run:"
 "$PY" experiments/factor_probe.py "$DIR" --name rugged_dr_change_cpu --plot \
   --condition "nominal=$(three rugged_cpu)" --condition "all=$(three rugged_dr_cpu)" > /dev/null
 echo "  rugged_dr_change_cpu"
 
 echo "the walls probe, per run and group (one-sample t test of the change):"
-"$PY" experiments/paired_change.py "$DIR" --name thin_no_walls_change_cpu --from thin_cpu --to thin_no_walls_cpu \
+"$PY" experiments/paired_change.py "$DIR" --name thin_no_walls_change_cpu --plot --from thin_cpu --to thin_no_walls_cpu \
   --group "$(label "$SSD")=$(members "$SSD")" --group "$(label "$TRANSFORMER")=$(members "$TRANSFORMER")" \
   --group "two_network_ssd_mamba2_with_walls=$(members "$SSD"),$(members "$FRAMES8"),ssd_mamba2_frames16,$(members "$EMPTY")" > /dev/null
 echo "  thin_no_walls_change_cpu"
