@@ -72,10 +72,9 @@ def plot(groups: list[tuple[str, list[tuple[float, float]], str]], path: Path, t
         y = len(groups) - 1 - i
         change = np.array([b - a for a, b in pairs])
         # spread the dots over the row's height in run order, so equal changes do not hide each other
-        offsets = np.linspace(-0.22, 0.22, len(change)) if len(change) > 1 else np.zeros(1)
-        ax.scatter(change, y + offsets, s=18, color=f"C{i}", alpha=0.75, zorder=3)
-        se = change.std(ddof=1) / math.sqrt(len(change)) if len(change) > 1 else 0.0
-        ax.errorbar(change.mean(), y, xerr=se, fmt="D", color="black", ms=5, capsize=4, zorder=4)
+        # (a --group holds two runs or more, so there is always a spread to draw)
+        ax.scatter(change, y + np.linspace(-0.22, 0.22, len(change)), s=18, color=f"C{i}", alpha=0.75, zorder=3)
+        ax.errorbar(change.mean(), y, xerr=change.std(ddof=1) / math.sqrt(len(change)), fmt="D", color="black", ms=5, capsize=4, zorder=4)
     ax.axvline(0.0, color="grey", lw=1)
     ax.set_yticks(range(len(groups))[::-1], [f"{label} (p {p})" if p != "--" else label for label, _, p in groups])
     ax.set_ylim(-0.6, len(groups) - 0.4)

@@ -24,6 +24,7 @@ label() { local spec=${1#--pool }; echo "${spec%%=*}"; }
 members() { local spec=${1#--pool }; echo "${spec#*=}"; }
 against() { echo "--compare $(label "$1"),$(label "$2") --compare $(label "$1"),$(label "$3")"; }  # SSD TRANSFORMER FRAMES8
 COMPARE=$(against "$SSD" "$TRANSFORMER" "$FRAMES8")
+as_group() { echo "--group $(label "$1")=$(members "$1")"; }  # a pool as paired_change.py's --group
 
 three() { echo "$1+$1_layouts1+$1_layouts2"; }  # one policy's episodes over the three layout sets
 table() { "$PY" experiments/results_table.py "$DIR" "$@" > /dev/null; echo "  ${*:1:2}"; }
@@ -41,12 +42,10 @@ for eval in thin_cpu rugged_cpu sphere_cpu; do
   table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS $EMPTY $COMPARE
 done
 table --eval "$(three moving_cpu)" --name moving_cpu_3_layouts --plot $SSD $POOLS $COMPARE
-for eval in thin_dr_cpu thin_lat_cpu; do
+for eval in thin_dr_cpu thin_lat_cpu rugged_dr_cpu; do
   table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS $COMPARE
 done
-table --eval "$(three sphere_lat_cpu)" --name sphere_lat_cpu_3_layouts $SSD $POOLS $COMPARE
-table --eval "$(three rugged_dr_cpu)" --name rugged_dr_cpu_3_layouts --plot $SSD $POOLS $COMPARE
-table --eval "$(three rugged_lat_cpu)" --name rugged_lat_cpu_3_layouts $SSD $POOLS $COMPARE
+for eval in rugged_lat_cpu sphere_lat_cpu; do table --eval "$(three $eval)" --name ${eval}_3_layouts $SSD $POOLS $COMPARE; done
 
 echo "nominal against latency, per run:"
 for scene in thin rugged sphere; do
@@ -59,8 +58,7 @@ done
 echo "latency (lat) and full randomisation (dr) against nominal, per group (one-sample t test of the change):"
 change() {  # NAME FROM TO: the per-run change from one evaluation (three layout sets) to another
   "$PY" experiments/paired_change.py "$DIR" --name $1_change_cpu --plot --from "$(three $2)" --to "$(three $3)" \
-    --group "$(label "$SSD")=$(members "$SSD")" --group "$(label "$TRANSFORMER")=$(members "$TRANSFORMER")" \
-    --group "$(label "$FRAMES8")=$(members "$FRAMES8")" \
+    $(as_group "$SSD") $(as_group "$TRANSFORMER") $(as_group "$FRAMES8") \
     --group "all_three_groups=$(members "$SSD"),$(members "$TRANSFORMER"),$(members "$FRAMES8")" > /dev/null
   echo "  $1_change_cpu (.md, .csv, .png)"
 }
@@ -79,7 +77,7 @@ echo "  rugged_dr_change_cpu"
 
 echo "the walls probe, per run and group (one-sample t test of the change):"
 "$PY" experiments/paired_change.py "$DIR" --name thin_no_walls_change_cpu --plot --from thin_cpu --to thin_no_walls_cpu \
-  --group "$(label "$SSD")=$(members "$SSD")" --group "$(label "$TRANSFORMER")=$(members "$TRANSFORMER")" \
+  $(as_group "$SSD") $(as_group "$TRANSFORMER") \
   --group "two_network_ssd_mamba2_with_walls=$(members "$SSD"),$(members "$FRAMES8"),ssd_mamba2_frames16,$(members "$EMPTY")" > /dev/null
 echo "  thin_no_walls_change_cpu"
 
