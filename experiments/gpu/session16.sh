@@ -47,7 +47,7 @@ FAST="$BEST ppo.num_envs=4096 ppo.unroll_length=4"  # the same 16,384 samples pe
 # is the faster loop. Each fits one call (~400-460 s of training on an H100), proprio ~3 a call.
 #   paper        SSD-Mamba2 Proprio-Vision, two networks (the paper setting; seeds 1-3 done in 47, 52)
 #   transformer  Transformer Proprio-Vision (seeds 1-2 done in sessions 51-52)
-#   tvision / mvision / proprio   the Vision-Only and Proprio-Only baselines of experiment 1
+#   tvision / mvision / proprio   the Vision-Only and Proprio-Only baselines of experiment 1 (proprio seed 1 done in 58)
 #   frames8 / frames16            experiment 3's longer stacks (frames8 seeds 1-2 done in 48, 50)
 #   emptystart   the curriculum from empty layouts (seed 1 done in session 52)
 SEEDED="paper, transformer, tvision, mvision, proprio, frames8, frames16, emptystart"

@@ -4,8 +4,8 @@
 #   bash experiments/results/thin_training_24m/regenerate.sh   (from any folder; it runs at the repository root)
 # Each seed pool is named once here. A pool's runs must be one setting and evaluated alike
 # (experiments/common.seed_groups checks that), so a pool joins a table only where all its runs
-# have that table's evaluations: the 64-episode tables (thin, rugged, sphere, flat) are the only
-# ones the two-seed shared-trunk program was evaluated on.
+# have that table's evaluations: the one-layout-set tables of thin, rugged, sphere and flat are the
+# only ones the two-seed shared-trunk program was evaluated on.
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 PY=${PY:-.venv/bin/python}
@@ -17,6 +17,7 @@ FRAMES8="--pool ssd_mamba2_frames8_3_seeds=ssd_mamba2_frames8,ssd_mamba2_frames8
 TRANSFORMER="--pool transformer_5_seeds=transformer,transformer_seed1,transformer_seed2,transformer_seed3,transformer_seed4"
 EMPTY="--pool ssd_mamba2_emptystart_2_seeds=ssd_mamba2_emptystart,ssd_mamba2_emptystart_seed1"  # thin, rugged, sphere, flat, no walls only
 BF16="--pool ssd_mamba2_shared_bf16_3_seeds=ssd_mamba2_shared_bf16,ssd_mamba2_shared_bf16_seeds1-2"
+PROPRIO="--pool proprio_only_2_seeds=proprio_only,proprio_only_seed1"  # not flat_walls, sphere_lat
 POOLS="$FRAMES8 $TRANSFORMER"  # after $SSD (and $BF16 where it fits), in this order
 # Welch's t tests over seed means (TABLE_compare.md): SSD-Mamba2 against the Transformer
 # (experiment 1) and against 8 depth frames (experiment 3).
@@ -30,22 +31,23 @@ three() { echo "$1+$1_layouts1+$1_layouts2"; }  # one policy's episodes over the
 table() { "$PY" experiments/results_table.py "$DIR" "$@" > /dev/null; echo "  ${*:1:2}"; }
 
 echo "64-episode tables (one layout set):"
-table --eval thin_cpu,thin --name thin_cpu --plot $SSD $BF16 $POOLS $EMPTY
-for scene in rugged sphere flat; do table --eval ${scene}_cpu --plot $SSD $BF16 $POOLS $EMPTY; done
+table --eval thin_cpu,thin --name thin_cpu --plot $SSD $BF16 $POOLS $EMPTY $PROPRIO
+for scene in rugged sphere flat; do table --eval ${scene}_cpu --plot $SSD $BF16 $POOLS $EMPTY $PROPRIO; done
 table --eval flat_walls_cpu --plot $SSD $POOLS
-table --eval moving_cpu --plot $SSD $POOLS $COMPARE
-table --eval thin_dr_cpu --plot $SSD $POOLS $COMPARE
-table --eval thin_no_walls_cpu --plot $SSD $POOLS $EMPTY $COMPARE  # the walls probe: the empty-start seeds have it
+table --eval moving_cpu --plot $SSD $POOLS $PROPRIO $COMPARE
+table --eval thin_dr_cpu --plot $SSD $POOLS $PROPRIO $COMPARE
+table --eval thin_no_walls_cpu --plot $SSD $POOLS $EMPTY $PROPRIO $COMPARE  # the walls probe: the empty-start seeds have it
 
 echo "three layout sets pooled:"
 for eval in thin_cpu rugged_cpu sphere_cpu; do
-  table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS $EMPTY $COMPARE
+  table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS $EMPTY $PROPRIO $COMPARE
 done
-table --eval "$(three moving_cpu)" --name moving_cpu_3_layouts --plot $SSD $POOLS $COMPARE
+table --eval "$(three moving_cpu)" --name moving_cpu_3_layouts --plot $SSD $POOLS $PROPRIO $COMPARE
 for eval in thin_dr_cpu thin_lat_cpu rugged_dr_cpu; do
-  table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS $COMPARE
+  table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS $PROPRIO $COMPARE
 done
-for eval in rugged_lat_cpu sphere_lat_cpu; do table --eval "$(three $eval)" --name ${eval}_3_layouts $SSD $POOLS $COMPARE; done
+table --eval "$(three rugged_lat_cpu)" --name rugged_lat_cpu_3_layouts $SSD $POOLS $PROPRIO $COMPARE
+table --eval "$(three sphere_lat_cpu)" --name sphere_lat_cpu_3_layouts $SSD $POOLS $COMPARE  # no Proprio-Only seed has it
 
 echo "nominal against latency, per run:"
 for scene in thin rugged sphere; do
@@ -82,5 +84,5 @@ echo "the walls probe, per run and group (one-sample t test of the change):"
 echo "  thin_no_walls_change_cpu"
 
 echo "learning curves and steps to threshold:"
-"$PY" experiments/sample_efficiency.py --runs "$DIR" --out "$DIR" $SSD $BF16 $POOLS $EMPTY > /dev/null
+"$PY" experiments/sample_efficiency.py --runs "$DIR" --out "$DIR" $SSD $BF16 $POOLS $EMPTY $PROPRIO > /dev/null
 echo "  {return,distance,collisions}_vs_steps.png, steps_to_threshold.md"
