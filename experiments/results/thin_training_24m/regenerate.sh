@@ -17,7 +17,7 @@ FRAMES8="--pool ssd_mamba2_frames8_3_seeds=ssd_mamba2_frames8,ssd_mamba2_frames8
 TRANSFORMER="--pool transformer_5_seeds=transformer,transformer_seed1,transformer_seed2,transformer_seed3,transformer_seed4"
 EMPTY="--pool ssd_mamba2_emptystart_2_seeds=ssd_mamba2_emptystart,ssd_mamba2_emptystart_seed1"  # thin, rugged, sphere, flat, no walls only
 BF16="--pool ssd_mamba2_shared_bf16_3_seeds=ssd_mamba2_shared_bf16,ssd_mamba2_shared_bf16_seeds1-2"
-PROPRIO="--pool proprio_only_2_seeds=proprio_only,proprio_only_seed1"  # not flat_walls, sphere_lat
+PROPRIO="--pool proprio_only_2_seeds=proprio_only,proprio_only_seed1"  # the blind control
 POOLS="$FRAMES8 $TRANSFORMER"  # after $SSD (and $BF16 where it fits), in this order
 # Welch's t tests over seed means (TABLE_compare.md): SSD-Mamba2 against the Transformer
 # (experiment 1) and against 8 depth frames (experiment 3).
@@ -33,7 +33,7 @@ table() { "$PY" experiments/results_table.py "$DIR" "$@" > /dev/null; echo "  ${
 echo "64-episode tables (one layout set):"
 table --eval thin_cpu,thin --name thin_cpu --plot $SSD $BF16 $POOLS $EMPTY $PROPRIO
 for scene in rugged sphere flat; do table --eval ${scene}_cpu --plot $SSD $BF16 $POOLS $EMPTY $PROPRIO; done
-table --eval flat_walls_cpu --plot $SSD $POOLS
+table --eval flat_walls_cpu --plot $SSD $POOLS $PROPRIO
 table --eval moving_cpu --plot $SSD $POOLS $PROPRIO $COMPARE
 table --eval thin_dr_cpu --plot $SSD $POOLS $PROPRIO $COMPARE
 table --eval thin_no_walls_cpu --plot $SSD $POOLS $EMPTY $PROPRIO $COMPARE  # the walls probe: the empty-start seeds have it
@@ -47,7 +47,7 @@ for eval in thin_dr_cpu thin_lat_cpu rugged_dr_cpu; do
   table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS $PROPRIO $COMPARE
 done
 table --eval "$(three rugged_lat_cpu)" --name rugged_lat_cpu_3_layouts $SSD $POOLS $PROPRIO $COMPARE
-table --eval "$(three sphere_lat_cpu)" --name sphere_lat_cpu_3_layouts $SSD $POOLS $COMPARE  # no Proprio-Only seed has it
+table --eval "$(three sphere_lat_cpu)" --name sphere_lat_cpu_3_layouts $SSD $POOLS $PROPRIO $COMPARE
 
 echo "nominal against latency, per run:"
 for scene in thin rugged sphere; do
@@ -61,7 +61,8 @@ echo "latency (lat) and full randomisation (dr) against nominal, per group (one-
 change() {  # NAME FROM TO: the per-run change from one evaluation (three layout sets) to another
   "$PY" experiments/paired_change.py "$DIR" --name $1_change_cpu --plot --from "$(three $2)" --to "$(three $3)" \
     $(as_group "$SSD") $(as_group "$TRANSFORMER") $(as_group "$FRAMES8") \
-    --group "all_three_groups=$(members "$SSD"),$(members "$TRANSFORMER"),$(members "$FRAMES8")" > /dev/null
+    --group "all_three_groups=$(members "$SSD"),$(members "$TRANSFORMER"),$(members "$FRAMES8")" \
+    $(as_group "$PROPRIO") > /dev/null  # the blind control last, outside the seeing pool
   echo "  $1_change_cpu (.md, .csv, .png)"
 }
 change thin_lat thin_cpu thin_lat_cpu
@@ -80,7 +81,8 @@ echo "  rugged_dr_change_cpu"
 echo "the walls probe, per run and group (one-sample t test of the change):"
 "$PY" experiments/paired_change.py "$DIR" --name thin_no_walls_change_cpu --plot --from thin_cpu --to thin_no_walls_cpu \
   $(as_group "$SSD") $(as_group "$TRANSFORMER") \
-  --group "two_network_ssd_mamba2_with_walls=$(members "$SSD"),$(members "$FRAMES8"),ssd_mamba2_frames16,$(members "$EMPTY")" > /dev/null
+  --group "two_network_ssd_mamba2_with_walls=$(members "$SSD"),$(members "$FRAMES8"),ssd_mamba2_frames16,$(members "$EMPTY")" \
+  $(as_group "$PROPRIO") > /dev/null
 echo "  thin_no_walls_change_cpu"
 
 echo "learning curves and steps to threshold:"
