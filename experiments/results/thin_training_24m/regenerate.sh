@@ -46,8 +46,7 @@ table --eval "$(three moving_cpu)" --name moving_cpu_3_layouts --plot $SSD $POOL
 for eval in thin_dr_cpu thin_lat_cpu rugged_dr_cpu; do
   table --eval "$(three $eval)" --name ${eval}_3_layouts --plot $SSD $POOLS $PROPRIO $COMPARE
 done
-table --eval "$(three rugged_lat_cpu)" --name rugged_lat_cpu_3_layouts $SSD $POOLS $PROPRIO $COMPARE
-table --eval "$(three sphere_lat_cpu)" --name sphere_lat_cpu_3_layouts $SSD $POOLS $PROPRIO $COMPARE
+for eval in rugged_lat_cpu sphere_lat_cpu; do table --eval "$(three $eval)" --name ${eval}_3_layouts $SSD $POOLS $PROPRIO $COMPARE; done
 
 echo "nominal against latency, per run:"
 for scene in thin rugged sphere; do
