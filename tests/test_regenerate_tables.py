@@ -27,7 +27,7 @@ RUNS = sorted(p.name for p in RESULTS.iterdir() if (p / "config.json").exists())
 
 def test_the_script_parses_and_names_its_pools():
     subprocess.run(["bash", "-n", str(SCRIPT)], check=True)
-    assert {"ssd_mamba2_8_seeds", "ssd_mamba2_frames8_3_seeds", "transformer_5_seeds"} <= POOLS.keys(), sorted(POOLS)
+    assert {"ssd_mamba2_9_seeds", "ssd_mamba2_frames8_3_seeds", "transformer_6_seeds"} <= POOLS.keys(), sorted(POOLS)
 
 
 @pytest.mark.parametrize("label", sorted(POOLS))

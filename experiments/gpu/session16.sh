@@ -29,7 +29,7 @@
 #  BENCH=pair replaces step 1: the fastest configuration at 4,096 x 4 and at 2,048 x 8, headline
 #     figures only (~200 s), once per machine (runs/g16/pair.done): the 100k target on this card.
 #     Every run is exported when its call ends: $OUT/NAME.tar.gz while unfinished, $OUT/NAME_policy.tar.gz (actor only) once finished.
-#   run: SKIP_BENCH=1 QUEUE="transformer_s5 paper_s8" EVAL=thin TOTAL=585 bash
+#   run: SKIP_BENCH=1 QUEUE="transformer_s6 paper_s9" EVAL=thin TOTAL=585 bash
 #        experiments/gpu/session16.sh, then again on the warm machine (one run per call)
 #   short budget: BENCH=pair QUEUE=none TOTAL=260 (4,096 x 4 and 2,048 x 8 only; TOTAL=170: 4,096 x 4)
 #   experiment 3's cost: BENCH=frames QUEUE=none TOTAL=330 (done in session 46, one H100)
@@ -45,9 +45,9 @@ FAST="$BEST ppo.num_envs=4096 ppo.unroll_length=4"  # the same 16,384 samples pe
 # (only train.* and model.fused_actor_critic may differ within a pool). One seed per program:
 # config.validate refuses vmapped seeds of the fused pair (they crash XLA:CPU), and one fused seed
 # is the faster loop. Each fits one call (~400-460 s of training on an H100), proprio ~3 a call.
-#   paper        SSD-Mamba2 Proprio-Vision, two networks (the paper setting; seeds 1-3 done in 47, 52)
-#   transformer  Transformer Proprio-Vision (seeds 1-2 done in sessions 51-52)
-#   tvision / mvision / proprio   the Vision-Only and Proprio-Only baselines of experiment 1 (proprio seed 1 done in 58)
+#   paper        SSD-Mamba2 Proprio-Vision, two networks (the paper setting; seeds 1-8 done in sessions 47-60)
+#   transformer  Transformer Proprio-Vision (seeds 1-5 done in sessions 51-60)
+#   tvision / mvision / proprio   the Vision-Only and Proprio-Only baselines of experiment 1 (proprio seeds 1-2 done in 58, 60)
 #   frames8 / frames16            experiment 3's longer stacks (frames8 seeds 1-2 done in 48, 50)
 #   emptystart   the curriculum from empty layouts (seed 1 done in session 52)
 SEEDED="paper, transformer, tvision, mvision, proprio, frames8, frames16, emptystart"
@@ -89,9 +89,10 @@ entry_args() {  # NAME: the train arguments of QUEUE entry NAME (none for none);
 # finished in sessions 11 and 29, fast, tvision and mvision in session 32, seeds_bf16 and nowalls
 # in session 33, paper_s1, paper_s2 and frames8 in session 47, frames16 and frames8_s1 in session
 # 48, frames8_s2 and emptystart in session 50, transformer_s1 in 51, transformer_s2, emptystart_s1
-# and paper_s3 in 52, paper_s4, transformer_s3 and paper_s5 in 54; on a fresh machine with nothing
+# and paper_s3 in 52, paper_s4, transformer_s3 and paper_s5 in 54, transformer_s5, paper_s8 and
+# proprio_s2 in 60 (see calls.md for the rest); on a fresh machine with nothing
 # carried, naming them would retrain them.
-QUEUE=${QUEUE:-transformer_s5 paper_s8}
+QUEUE=${QUEUE:-transformer_s6 paper_s9}
 # DRY_RUN=1: print "NAME: ARGS" for each QUEUE entry and stop, before any setup; DRY_RUN=list: the
 # names of every entry there is (each seeded setting's seeds 1-9 included).
 if [ "${DRY_RUN:-0}" = list ]; then

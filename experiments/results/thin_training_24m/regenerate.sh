@@ -12,12 +12,12 @@ PY=${PY:-.venv/bin/python}
 [ -x "$PY" ] || PY=python3
 DIR=experiments/results/thin_training_24m
 
-SSD="--pool ssd_mamba2_8_seeds=ssd_mamba2,ssd_mamba2_seed1,ssd_mamba2_seed2,ssd_mamba2_seed3,ssd_mamba2_seed4,ssd_mamba2_seed5,ssd_mamba2_seed6,ssd_mamba2_seed7"
+SSD="--pool ssd_mamba2_9_seeds=ssd_mamba2,ssd_mamba2_seed1,ssd_mamba2_seed2,ssd_mamba2_seed3,ssd_mamba2_seed4,ssd_mamba2_seed5,ssd_mamba2_seed6,ssd_mamba2_seed7,ssd_mamba2_seed8"
 FRAMES8="--pool ssd_mamba2_frames8_3_seeds=ssd_mamba2_frames8,ssd_mamba2_frames8_seed1,ssd_mamba2_frames8_seed2"
-TRANSFORMER="--pool transformer_5_seeds=transformer,transformer_seed1,transformer_seed2,transformer_seed3,transformer_seed4"
+TRANSFORMER="--pool transformer_6_seeds=transformer,transformer_seed1,transformer_seed2,transformer_seed3,transformer_seed4,transformer_seed5"
 EMPTY="--pool ssd_mamba2_emptystart_2_seeds=ssd_mamba2_emptystart,ssd_mamba2_emptystart_seed1"  # thin, rugged, sphere, flat, no walls only
 BF16="--pool ssd_mamba2_shared_bf16_3_seeds=ssd_mamba2_shared_bf16,ssd_mamba2_shared_bf16_seeds1-2"
-PROPRIO="--pool proprio_only_2_seeds=proprio_only,proprio_only_seed1"  # the blind control
+PROPRIO="--pool proprio_only_3_seeds=proprio_only,proprio_only_seed1,proprio_only_seed2"  # the blind control
 POOLS="$FRAMES8 $TRANSFORMER"  # after $SSD (and $BF16 where it fits), in this order
 # Welch's t tests over seed means (TABLE_compare.md): SSD-Mamba2 against the Transformer
 # (experiment 1) and against 8 depth frames (experiment 3).
