@@ -85,13 +85,8 @@ entry_args() {  # NAME: the train arguments of QUEUE entry NAME (none for none);
     *) echo "error: unknown QUEUE entry '$1'; valid: ${ENTRIES// /, }, none, or SETTING_s1 to SETTING_s9 for SETTING in $SEEDED" >&2; return 1 ;;
   esac
 }
-# QUEUE picks the runs. The default is the next unfinished seeds: shared, transformer and bf16
-# finished in sessions 11 and 29, fast, tvision and mvision in session 32, seeds_bf16 and nowalls
-# in session 33, paper_s1, paper_s2 and frames8 in session 47, frames16 and frames8_s1 in session
-# 48, frames8_s2 and emptystart in session 50, transformer_s1 in 51, transformer_s2, emptystart_s1
-# and paper_s3 in 52, paper_s4, transformer_s3 and paper_s5 in 54, transformer_s5, paper_s8 and
-# proprio_s2 in 60 (see calls.md for the rest); on a fresh machine with nothing
-# carried, naming them would retrain them.
+# QUEUE picks the runs. The default is the next unfinished seeds; `calls.md` lists what each
+# session finished. On a fresh machine with nothing carried, naming a finished run retrains it.
 QUEUE=${QUEUE:-transformer_s6 paper_s9}
 # DRY_RUN=1: print "NAME: ARGS" for each QUEUE entry and stop, before any setup; DRY_RUN=list: the
 # names of every entry there is (each seeded setting's seeds 1-9 included).
